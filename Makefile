@@ -1,0 +1,36 @@
+# chassis_lab: `make demo` and `make test` do all set-up on a fresh clone.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+PIP_VERSION := 26.3
+
+# Discovery never leaves this machine; the launcher and the tests pick their own domain ids.
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+
+.PHONY: demo test bench install freeze clean
+
+install: $(STAMP)
+
+$(STAMP): constraints.txt requirements.txt setup.py setup.cfg package.xml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet pip==$(PIP_VERSION)
+	$(BIN)/python -m pip install --quiet -c constraints.txt -r requirements.txt
+	$(BIN)/python -m pip install --quiet -c constraints.txt --no-deps -e .
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/chassis-lab run config/scenarios/bump_80kmh.yaml
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+bench: $(STAMP)
+	$(BIN)/chassis-lab bench
+
+# Rewrite constraints.txt from what the venv holds now (after a deliberate upgrade).
+freeze: $(STAMP)
+	{ head -n 2 constraints.txt; $(BIN)/python -m pip freeze --exclude-editable | grep -E '^(ros-|PyYAML|Pygments|empy|iniconfig|lark-parser|lz4|mcap|numpy|packaging|pluggy|pytest|scipy|zstandard|matplotlib|contourpy|cycler|fonttools|kiwisolver|pillow|pyparsing|python-dateutil|six|rosbags)'; } > constraints.new && mv constraints.new constraints.txt
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,118 @@
+"""Suspension control laws, the suspension node's parameters, and the registry of controllers a
+scenario can name.
+
+Each law maps a plant snapshot to a force command per corner (N, up on the body). The registry
+says which node runs a controller and on which topic it answers, so the launcher and the
+offline runner resolve a controller name in one place.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import Param, ParameterError, validate
+from .ride import N_DOF
+from .statefbk import LQR_PARAMS, design_ride_lqr
+
+SUSPENSION_NODE = 'suspension_lqr_node'
+SUSPENSION_TOPIC = 'suspension/force_cmd'
+SUSPENSION_LAWS = ('lqr', 'skyhook', 'passive')
+
+VEHICLE_PARAM = Param('vehicle', 'thesis', "ride parameter set: a name in config/vehicles "
+                      "('thesis', 'physical') or a path to a YAML file")
+FORCE_LIMIT_PARAM = Param('force_limit', 5000.0, 'actuator force saturation per corner', 'N',
+                          0.0, 1e6)
+
+SUSPENSION_PARAMS = (
+    VEHICLE_PARAM,
+    Param('law', 'lqr', 'control law', choices=SUSPENSION_LAWS),
+    FORCE_LIMIT_PARAM,
+    Param('hold_time', 0.2, 'command zero force before this simulation time (the thesis held u = 0 '
+          'at start-up)', 's', 0.0, 3600.0),
+    Param('skyhook.c_sky', 2500.0, 'skyhook damping: u = -c_sky * body corner velocity', 'N·s/m',
+          0.0, 1e6),
+    *LQR_PARAMS,
+)
+
+
+class Passive:
+    """No actuator force: the passive suspension."""
+
+    def command(self, snapshot):
+        """Force command for one snapshot."""
+        return np.zeros(4)
+
+
+class StateFeedback:
+    """u = −K x on the full ride state (ideal full-state feedback, as in the thesis)."""
+
+    def __init__(self, K):
+        self.K = np.asarray(K)
+
+    def command(self, snapshot):
+        return -self.K @ snapshot.x
+
+
+class Skyhook:
+    """u_i = −c_sky · ż_s,i: a damper to the sky on each body corner's absolute velocity."""
+
+    def __init__(self, c_sky, G):
+        self.c_sky = c_sky
+        self.G = G
+
+    def command(self, snapshot):
+        return -self.c_sky * (snapshot.x[N_DOF:N_DOF + 3] @ self.G)
+
+
+class Limited:
+    """A law with a start-up hold (u = 0 before hold_time) and a force limit per corner."""
+
+    def __init__(self, law, force_limit, hold_time):
+        self.law = law
+        self.force_limit = force_limit
+        self.hold_ns = round(hold_time * 1e9)
+
+    def command(self, snapshot):
+        if snapshot.stamp_ns < self.hold_ns:
+            return np.zeros(4)
+        return np.clip(self.law.command(snapshot), -self.force_limit, self.force_limit)
+
+
+def build_suspension_law(values, model):
+    """The law of validated SUSPENSION_PARAMS values for a :class:`RideModel`."""
+    law = values['law']
+    if law == 'passive':
+        return Passive()
+    if law == 'skyhook':
+        inner = Skyhook(values['skyhook.c_sky'], model.G)
+    else:
+        inner = StateFeedback(design_ride_lqr(model, values).K)
+    return Limited(inner, values['force_limit'], values['hold_time'])
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """How a named controller runs: the node and topic in the graph, its law's settings offline."""
+
+    node: str
+    topic: str
+    schema: tuple
+    overrides: dict   #: parameters the name sets on its node (e.g. law: skyhook)
+    build: object     #: build(validated node values, model) -> law with .command(snapshot)
+
+    def node_values(self, values):
+        """The node's validated values with the name's own settings applied."""
+        return validate(self.schema, {**values, **self.overrides}, self.node)
+
+
+CONTROLLERS = {
+    law: ControllerSpec(node=SUSPENSION_NODE, topic=SUSPENSION_TOPIC, schema=SUSPENSION_PARAMS,
+                        overrides={'law': law}, build=build_suspension_law)
+    for law in ('passive', 'skyhook', 'lqr')
+}
+
+
+def controller_spec(name):
+    """The :class:`ControllerSpec` of a controller name, or ParameterError listing the known ones."""
+    if name not in CONTROLLERS:
+        raise ParameterError(f'unknown controller {name!r}; known: {", ".join(CONTROLLERS)}')
+    return CONTROLLERS[name]

@@ -1,0 +1,94 @@
+"""Parameter schemas: one table per node, used by the node to declare its ROS parameters and by
+the offline runner to validate the same values, so both accept and refuse exactly the same
+settings with the same messages."""
+from dataclasses import dataclass
+import math
+
+
+class ParameterError(ValueError):
+    """A parameter value outside its accepted range; the message names both."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter: name (dotted for nested YAML), default, description, unit and range."""
+
+    name: str
+    default: object
+    doc: str
+    unit: str = ''
+    lo: float = None          #: inclusive lower bound (numbers)
+    hi: float = None          #: inclusive upper bound (numbers)
+    choices: tuple = None     #: accepted values (strings)
+    lo_open: bool = False     #: lower bound is exclusive
+
+    def accepted(self):
+        """The accepted range, as a phrase for error messages and --help."""
+        if self.choices:
+            return 'one of ' + ', '.join(repr(c) for c in self.choices)
+        if isinstance(self.default, bool):
+            return 'true or false'
+        if isinstance(self.default, (int, float)):
+            lo = '-inf' if self.lo is None else f'{self.lo:g}'
+            hi = 'inf' if self.hi is None else f'{self.hi:g}'
+            left = '(' if self.lo_open or self.lo is None else '['
+            return f'a number in {left}{lo}, {hi}]' + (f' {self.unit}' if self.unit else '')
+        return 'a string'
+
+    def coerce(self, value, owner):
+        """Return the value converted to the parameter's type, or raise ParameterError."""
+        def bad():
+            return ParameterError(f'{owner}: parameter {self.name!r} = {value!r} is not accepted; '
+                                  f'expected {self.accepted()} ({self.doc})')
+        if isinstance(self.default, bool):
+            if not isinstance(value, bool):
+                raise bad()
+            return value
+        if isinstance(self.default, (int, float)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise bad()
+            if isinstance(self.default, int) and not float(value).is_integer():
+                raise bad()
+            value = type(self.default)(value)
+            if not math.isfinite(value):
+                raise bad()
+            if self.lo is not None and (value < self.lo or (self.lo_open and value == self.lo)):
+                raise bad()
+            if self.hi is not None and value > self.hi:
+                raise bad()
+            return value
+        if not isinstance(value, str):
+            raise bad()
+        if self.choices and value not in self.choices:
+            raise bad()
+        return value
+
+
+def validate(schema, values, owner):
+    """Fill defaults and check every value against ``schema``; unknown names are refused.
+
+    ``values`` is a flat mapping with dotted names (see :func:`flatten`). Returns a new dict.
+    """
+    by_name = {p.name: p for p in schema}
+    unknown = sorted(set(values) - set(by_name))
+    if unknown:
+        raise ParameterError(f'{owner}: unknown parameter(s) {", ".join(unknown)}; '
+                             f'known: {", ".join(sorted(by_name))}')
+    return {p.name: p.coerce(values.get(p.name, p.default), owner) for p in schema}
+
+
+def flatten(tree, prefix=''):
+    """{'road': {'type': 'bump'}} → {'road.type': 'bump'}, as ROS 2 names nested parameters."""
+    out = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            out.update(flatten(value, name + '.'))
+        else:
+            out[name] = value
+    return out
+
+
+def describe(schema):
+    """One line per parameter: name, default, accepted range and description (for --help)."""
+    return '\n'.join(f'  {p.name:28s} {p.default!r:>12}  {p.accepted()}: {p.doc}' for p in schema)

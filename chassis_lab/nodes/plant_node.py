@@ -1,0 +1,255 @@
+"""plant_node: the simulated car. Publishes clock and vehicle/state every step, display views at
+display_rate and diagnostics; takes suspension/force_cmd. Lockstep or real time (docs/architecture.md).
+"""
+import json
+import sys
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.task import Future
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+
+from .. import msgs_util as mu
+from ..config import load_vehicle
+from ..core.params import ParameterError
+from ..core.plant import DivergenceError
+from ..core.lockstep import LockstepGate
+from ..core.scenario import PLANT_PARAMS, build_plant, required_commands, substeps
+from ..core.timing import period_stats
+from .ros_params import declare_and_validate
+
+# A short writer history keeps Fast DDS piggybacking heartbeats, so acknowledgements (and the
+# final wait for them) are prompt; subscribers buffer in their own, deeper, history.
+STATE_QOS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
+COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class PlantNode(Node):
+
+    def __init__(self):
+        super().__init__('plant_node')
+        self.values = v = declare_and_validate(self, PLANT_PARAMS)
+        self.plant = build_plant(v, load_vehicle(v['vehicle']))
+        self.topics = required_commands(v)
+        self.realtime = v['mode'] == 'realtime'
+        self.substeps = substeps(v) if self.realtime else 1
+        self.done = Future()   # result: the process exit code
+        self.resends = 0       # of the state now waiting for its answers
+        self.counts = {'dropped': 0, 'stale': 0, 'resent': 0, 'timeouts': 0}
+        self.tick_times = []
+
+        self.clock_pub = self.create_publisher(Clock, 'clock', 10)
+        self.state_pub = self.create_publisher(JointState, 'vehicle/state', STATE_QOS)
+        self.odom_pub = self.create_publisher(Odometry, 'vehicle/odom', 10)
+        self.imu_pub = self.create_publisher(Imu, 'vehicle/imu', 10)
+        self.susp_pub = self.create_publisher(JointState, 'vehicle/suspension', 10)
+        self.road_pub = self.create_publisher(JointState, 'vehicle/road', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        for topic in self.topics:
+            self.create_subscription(JointState, topic, lambda m, t=topic: self.on_command(t, m),
+                                     COMMAND_QOS)
+
+        self.gate = LockstepGate(self.topics)
+        self.held = {t: (None, np.zeros(4)) for t in self.topics}   # realtime: latest command
+        self.display_ns = self._period_ns(v['display_rate'])
+        self.diag_ns = self._period_ns(v['diagnostics_rate'])
+        self.next_display = self.next_diag = 0
+        self.started = time.monotonic()
+        self.startup_timer = self.create_timer(0.02, self.try_start)
+        self.get_logger().info(
+            f"{v['mode']} run: vehicle {v['vehicle']}, road {v['road.type']}, "
+            f"{self.plant.steps} steps of {self.plant.dt_ns * 1e-9:g} s, commands: "
+            f"{', '.join(self.topics) or 'none (passive)'}")
+
+    @staticmethod
+    def _period_ns(rate):
+        return int(round(1e9 / rate)) if rate > 0 else None
+
+    # --- start-up ---------------------------------------------------------------------------
+
+    def try_start(self):
+        """Start once every required command has a publisher and enough subscribers see the state."""
+        missing = [t for t in self.topics if self.count_publishers(t) == 0]
+        subscribers = self.count_subscribers('vehicle/state')
+        if not missing and subscribers >= self.values['min_state_subscribers']:
+            self.startup_timer.cancel()
+            self.run_started = time.monotonic()
+            self.publish_step()
+            if self.realtime:
+                self.create_timer(1.0 / self.values['realtime_rate'], self.realtime_tick)
+            elif self.topics:
+                self.create_timer(0.05, self.lockstep_watchdog)
+            else:
+                self.create_timer(0.001, self.free_run)
+        elif time.monotonic() - self.started > self.values['startup_timeout']:
+            self.fail(f'graph incomplete after {self.values["startup_timeout"]} s: no publisher on '
+                      f'{", ".join(missing) or "-"}; {subscribers} of '
+                      f'{self.values["min_state_subscribers"]} vehicle/state subscribers')
+
+    # --- publishing -------------------------------------------------------------------------
+
+    def publish_step(self):
+        """Publish the current instant; in lockstep, wait for its answers."""
+        snap = self.plant.snapshot()
+        self.clock_pub.publish(mu.clock_msg(snap.stamp_ns))
+        self.state_msg = mu.encode_state(snap, self.plant.model.G)
+        self.state_pub.publish(self.state_msg)
+        self.published_at = time.monotonic()
+        self.resends = 0
+        self.gate.expect(snap.stamp_ns)
+        if self.display_ns and snap.stamp_ns >= self.next_display:
+            self.next_display += self.display_ns
+            self.publish_display(snap)
+        if self.diag_ns and snap.stamp_ns >= self.next_diag:
+            self.next_diag += self.diag_ns
+            self.publish_diagnostics(snap.stamp_ns, mu.LEVEL_OK, 'running')
+
+    def publish_display(self, snap):
+        model = self.plant.model
+        self.odom_pub.publish(mu.odom_msg(snap))
+        self.imu_pub.publish(mu.imu_msg(snap, model.body_accelerations(snap.x, snap.u, snap.road)))
+        self.susp_pub.publish(mu.corner_joint_msg(
+            snap.stamp_ns, model.deflection(snap.x), model.deflection_rate(snap.x),
+            model.suspension_forces(snap.x, snap.u)))
+        self.road_pub.publish(mu.road_msg(snap))
+
+    def publish_diagnostics(self, stamp_ns, level, message):
+        values = dict(self.counts, saturated=self.plant.saturated, step=self.plant.k,
+                      steps=self.plant.steps, mode=self.values['mode'])
+        self.diag_pub.publish(mu.diagnostics_msg(stamp_ns, 'plant_node', level, message, values))
+
+    # --- commands ---------------------------------------------------------------------------
+
+    def on_command(self, topic, msg):
+        try:
+            stamp_ns, u = mu.decode_corner_command(msg)
+        except mu.MessageError as e:
+            self.counts['dropped'] += 1
+            self.get_logger().warn(f'dropped command on {topic}: {e} ({self.counts["dropped"]} so far)',
+                                   throttle_duration_sec=1.0)
+            return
+        if self.done.done():
+            return
+        if self.realtime:
+            if self.held[topic][0] is None or stamp_ns >= self.held[topic][0]:
+                self.held[topic] = (stamp_ns, u)
+            return
+        if self.gate.offer(topic, stamp_ns, u):
+            if self.gate.complete:
+                self.advance(sum(self.gate.value(t) for t in self.topics))
+        else:
+            self.counts['stale'] = self.gate.stale
+
+    # --- stepping ---------------------------------------------------------------------------
+
+    def advance(self, u, steps=1):
+        """Apply u over ``steps`` integration steps, then publish (or finish)."""
+        try:
+            for _ in range(steps):
+                self.plant.step(u)
+        except DivergenceError as e:
+            self.fail(f'plant diverged: {e}')
+            return
+        if self.plant.finished:
+            self.publish_step()
+            self.finish()
+        else:
+            self.publish_step()
+
+    def free_run(self):
+        """Lockstep with no command topic: step as fast as possible (a subscriber slower than
+        the plant loses states once its history is full)."""
+        deadline = time.monotonic() + 0.05
+        while not self.done.done() and time.monotonic() < deadline:
+            self.advance(np.zeros(4))
+
+    def lockstep_watchdog(self):
+        if self.done.done():
+            return
+        waited = time.monotonic() - self.published_at
+        if waited > self.values['lockstep_timeout']:
+            culprits = []
+            for topic in self.gate.missing():
+                nodes = [i.node_name for i in self.get_publishers_info_by_topic(topic)]
+                culprits.append(f"{topic} (from {', '.join(nodes)})" if nodes
+                                else f'{topic} (no node publishes it)')
+            self.fail(f'no answer for t = {self.gate.stamp_ns * 1e-9:.6f} s within '
+                      f'{self.values["lockstep_timeout"]} s on {"; ".join(culprits)}')
+        elif waited > self.values['lockstep_resend'] * (self.resends + 1):
+            self.state_pub.publish(self.state_msg)
+            self.resends += 1
+            self.counts['resent'] += 1
+
+    def realtime_tick(self):
+        self.tick_times.append(time.perf_counter())
+        now_ns = self.plant.k * self.plant.dt_ns
+        timeout_ns = self.values['command_timeout'] * 1e9
+        u = np.zeros(4)
+        for topic in self.topics:
+            stamp_ns, value = self.held[topic]
+            if stamp_ns is None or (timeout_ns > 0 and now_ns - stamp_ns > timeout_ns):
+                self.counts['timeouts'] += 1
+                if self.plant.k > 0:
+                    self.get_logger().warn(f'{topic}: no command newer than '
+                                           f'{self.values["command_timeout"]} s; actuators passive',
+                                           throttle_duration_sec=1.0)
+            else:
+                u = u + value
+        self.advance(u, min(self.substeps, self.plant.steps - self.plant.k))
+
+    # --- end of run -------------------------------------------------------------------------
+
+    def stats(self):
+        wall = time.monotonic() - getattr(self, 'run_started', self.started)
+        out = dict(self.counts, saturated=self.plant.saturated, steps=self.plant.k,
+                   wall_s=wall, sim_s=self.plant.k * self.plant.dt_ns * 1e-9,
+                   cpu_s=time.process_time(), mode=self.values['mode'])
+        if self.realtime:
+            out.update(period_stats(self.tick_times, 1.0 / self.values['realtime_rate']))
+        return out
+
+    def finish(self, code=0, level=mu.LEVEL_OK, message='finished'):
+        stamp = self.plant.k * self.plant.dt_ns
+        self.publish_diagnostics(stamp, level, message)
+        self.state_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5.0))
+        self.diag_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
+        if self.values['stats_file']:
+            with open(self.values['stats_file'], 'w') as f:
+                json.dump(self.stats(), f, indent=1)
+        if code == 0:
+            self.get_logger().info(f'run finished: {self.plant.k} steps, {self.counts["dropped"]} '
+                                   f'commands dropped, {self.plant.saturated} saturated')
+        self.done.set_result(code)
+
+    def fail(self, reason):
+        self.get_logger().error(reason)
+        self.finish(1, mu.LEVEL_ERROR, reason)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    try:
+        node = PlantNode()
+    except (ParameterError, ValueError) as e:
+        print(f'plant_node: error: {e}', file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(2)
+    try:
+        rclpy.spin_until_future_complete(node, node.done)
+        code = node.done.result() if node.done.done() else 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 130
+    node.destroy_node()
+    rclpy.try_shutdown()
+    sys.exit(code)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,64 @@
+"""suspension_lqr_node: active suspension. Answers every vehicle/state with suspension/force_cmd
+stamped with the state's stamp; law lqr (thesis LQR on the full state), skyhook or passive."""
+import sys
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from .. import msgs_util as mu
+from ..config import load_vehicle
+from ..core.controllers import SUSPENSION_NODE, SUSPENSION_PARAMS, SUSPENSION_TOPIC, build_suspension_law
+from ..core.params import ParameterError
+from ..core.ride import ride_model
+from ..core.statefbk import DesignError
+from .ros_params import declare_and_validate
+
+QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class SuspensionNode(Node):
+
+    def __init__(self):
+        super().__init__(SUSPENSION_NODE)
+        values = declare_and_validate(self, SUSPENSION_PARAMS)
+        self.law = build_suspension_law(values, ride_model(load_vehicle(values['vehicle'])))
+        self.pub = self.create_publisher(JointState, SUSPENSION_TOPIC, QOS)
+        self.create_subscription(JointState, 'vehicle/state', self.on_state, QOS)
+        self.get_logger().info(f"law {values['law']} on vehicle {values['vehicle']}, force limit "
+                               f"{values['force_limit']:g} N, hold {values['hold_time']:g} s")
+        K = getattr(getattr(self.law, 'law', None), 'K', None)
+        if K is not None:
+            with np.printoptions(precision=1, suppress=True, linewidth=200):
+                self.get_logger().info(f'LQR gain K (u = -Kx), rows fl fr rl rr:\n{K}')
+
+    def on_state(self, msg):
+        try:
+            snap = mu.decode_state(msg)
+        except mu.MessageError as e:
+            self.get_logger().warn(f'ignored vehicle/state: {e}', throttle_duration_sec=1.0)
+            return
+        self.pub.publish(mu.encode_corner_command(snap.stamp_ns, self.law.command(snap)))
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    try:
+        node = SuspensionNode()
+    except (ParameterError, DesignError, ValueError) as e:
+        print(f'{SUSPENSION_NODE}: error: {e}', file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(2)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

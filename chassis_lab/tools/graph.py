@@ -1,0 +1,96 @@
+"""Starting and stopping the node graph: node processes with isolated discovery, and an observer
+that collects what the plant publishes."""
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import time
+
+#: the entry module of each node
+NODE_MODULES = {
+    'plant_node': 'chassis_lab.nodes.plant_node',
+    'suspension_lqr_node': 'chassis_lab.nodes.suspension_lqr_node',
+}
+
+
+def isolated_env(domain_id):
+    """The environment for a graph: discovery on this host only, in its own domain."""
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def pick_domain_id(avoid=()):
+    """A domain id in 0–101 other than the ones to avoid (e.g. the caller's own)."""
+    choices = [d for d in range(102) if str(d) not in {str(a) for a in avoid}]
+    return random.choice(choices)
+
+
+def cpu_seconds(pid):
+    """User + system CPU time of a live process (s), from /proc; None when it is gone."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+class NodeProcesses:
+    """The node processes of one run; every one is stopped by :meth:`stop_all`, also on errors."""
+
+    def __init__(self, log_dir, env):
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.env = env
+        self.procs = {}
+
+    def start(self, name, params_files, ros_args=()):
+        """Start node ``name`` as its own process (own session, so a Ctrl-C reaches only us)."""
+        cmd = [sys.executable, '-m', NODE_MODULES[name], '--ros-args']
+        for path in params_files:
+            cmd += ['--params-file', str(path)]
+        cmd += list(ros_args)
+        log = open(self.log_dir / f'{name}.log', 'w')
+        self.procs[name] = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL, start_new_session=True)
+        log.close()
+        return self.procs[name]
+
+    def log_tail(self, name, lines=15):
+        """The last lines a node printed."""
+        try:
+            return '\n'.join((self.log_dir / f'{name}.log').read_text().splitlines()[-lines:])
+        except OSError:
+            return ''
+
+    def cpu(self):
+        """CPU seconds used so far by each running node."""
+        return {name: cpu_seconds(p.pid) for name, p in self.procs.items()}
+
+    def exited(self):
+        """{name: return code} of the nodes that have ended."""
+        return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+
+    def stop_all(self, grace=5.0):
+        """SIGINT every node still running, then SIGKILL what has not ended within ``grace`` s."""
+        live = [p for p in self.procs.values() if p.poll() is None]
+        for p in live:
+            _signal_group(p, signal.SIGINT)
+        deadline = time.monotonic() + grace
+        for p in live:
+            try:
+                p.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                _signal_group(p, signal.SIGKILL)
+                p.wait()
+
+
+def _signal_group(proc, sig):
+    try:
+        os.killpg(proc.pid, sig)   # the node and anything it started, nothing else
+    except ProcessLookupError:
+        pass

@@ -1,0 +1,136 @@
+"""chassis-lab run: the scenario through the real node graph, one process per node."""
+from datetime import datetime
+import json
+import os
+from pathlib import Path
+import signal
+import sys
+import time
+
+from ..config import write_params_file
+from ..core.controllers import controller_spec
+from ..core.metrics import ride_metrics
+from ..core.ride import ride_model
+from ..core.scenario import PLANT_NODE
+from ..core.simulate import trajectory
+from .graph import NodeProcesses, isolated_env, pick_domain_id
+
+class RunError(RuntimeError):
+    """A graph run that did not complete; the message says which node and why."""
+
+
+def run_dir_for(scenario, controller, base='runs'):
+    """runs/<scenario>-<controller>-<time>: where a run keeps its parameters, logs and results."""
+    stamp = datetime.now().strftime('%Y%m%d-%H%M%S-%f')
+    return Path(base) / f'{scenario.name}-{controller}-{stamp}'
+
+
+def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir=None,
+              progress=True, stats=False):
+    """Run ``scenario`` through the node graph; return (snapshots, metrics, info).
+
+    Every process started is stopped before this returns, also on errors and Ctrl-C.
+    """
+    spec = controller_spec(controller)
+    controller_values = spec.node_values(scenario.node_values(spec.node))   # refuse before starting
+    out = Path(out_dir) if out_dir else run_dir_for(scenario, controller)
+    out.mkdir(parents=True, exist_ok=True)
+    domain = domain_id if domain_id is not None else pick_domain_id(
+        avoid=[os.environ.get('ROS_DOMAIN_ID', '')])
+    env = isolated_env(domain)
+    os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')})
+
+    plant_values = dict(scenario.plant, required_commands=spec.topic,
+                        min_state_subscribers=2)   # the controller and our observer
+    if mode:
+        plant_values['mode'] = mode
+    stats_path = out / 'plant_stats.json'
+    if stats:
+        plant_values['stats_file'] = str(stats_path.resolve())
+    # Every node gets its complete, validated parameters: the run folder says exactly what ran.
+    params_file = out / 'params.yaml'
+    write_params_file(params_file, {PLANT_NODE: plant_values, spec.node: controller_values})
+    params_files = [params_file.resolve()]
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from .observer import StateObserver
+
+    procs = NodeProcesses(out / 'logs', env)
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    rclpy.init()
+    try:
+        observer = StateObserver()
+        executor = SingleThreadedExecutor()
+        executor.add_node(observer)
+        procs.start(spec.node, params_files)
+        plant = procs.start(PLANT_NODE, params_files)
+        steps = round(scenario.plant['duration'] / scenario.plant['dt'])
+        final_ns = steps * round(scenario.plant['dt'] * 1e9)
+        started = time.monotonic()
+        ticker = _Progress(scenario.plant['duration'], enabled=progress)
+        cpu = {}
+        while plant.poll() is None:
+            executor.spin_once(timeout_sec=0.05)
+            ticker.show(observer.latest_ns, time.monotonic() - started)
+            _check_others(procs)
+            cpu.update({k: v for k, v in procs.cpu().items() if v is not None})
+        drain_until = time.monotonic() + 3.0
+        while observer.latest_ns != final_ns and time.monotonic() < drain_until:
+            executor.spin_once(timeout_sec=0.05)
+        ticker.done()
+        wall = time.monotonic() - started
+        if plant.returncode != 0:
+            raise RunError(f'plant_node exited with code {plant.returncode}:\n'
+                           + procs.log_tail(PLANT_NODE))
+        snapshots = observer.ordered()
+        if len(snapshots) != steps + 1:
+            raise RunError(f'observed {len(snapshots)} of {steps + 1} states on vehicle/state')
+    finally:
+        procs.stop_all()
+        rclpy.try_shutdown()
+        signal.signal(signal.SIGTERM, previous)
+
+    model = ride_model(scenario.vehicle)
+    metrics = ride_metrics(model, trajectory(snapshots))
+    info = {'run_dir': str(out), 'domain_id': domain, 'wall_s': wall,
+            'real_time_factor': scenario.plant['duration'] / wall, 'cpu_s': cpu}
+    if stats and stats_path.exists():
+        info['plant'] = json.loads(stats_path.read_text())
+    (out / 'metrics.json').write_text(json.dumps({'metrics': metrics, 'run': info}, indent=1))
+    return snapshots, metrics, info
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _check_others(procs):
+    """A controller that dies mid-run ends the run with its log."""
+    for name, code in procs.exited().items():
+        if name != PLANT_NODE:
+            raise RunError(f'{name} exited with code {code} during the run:\n' + procs.log_tail(name))
+
+
+class _Progress:
+    """Simulation-time progress on stderr: a rewritten line on a terminal, a line per 5 s otherwise."""
+
+    def __init__(self, duration, enabled=True):
+        self.duration = duration
+        self.enabled = enabled
+        self.tty = sys.stderr.isatty()
+        self.last = 0.0
+
+    def show(self, latest_ns, wall):
+        if not self.enabled or latest_ns is None or wall - self.last < (0.5 if self.tty else 5.0):
+            return
+        self.last = wall
+        t = latest_ns * 1e-9
+        text = (f'  t = {t:7.2f} / {self.duration:g} s  ({100 * t / self.duration:5.1f} %)  '
+                f'{t / wall:5.2f}x real time')
+        print(('\r' + text) if self.tty else text, end='' if self.tty else '\n', file=sys.stderr,
+              flush=True)
+
+    def done(self):
+        if self.enabled and self.tty:
+            print(file=sys.stderr)

@@ -1,0 +1,28 @@
+"""Metric tables for the terminal."""
+from ..core.metrics import RIDE_METRICS, metric_names, metric_unit
+
+
+def metrics_table(columns):
+    """A text table of ride metrics; ``columns`` maps a label to a metrics dict.
+
+    With more than one column, each column after the first also shows its change against the
+    first in percent.
+    """
+    labels = list(columns)
+    base = columns[labels[0]]
+    head = f"{'metric':24s} {'unit':7s}" + ''.join(f' {lab:>12s}' for lab in labels[:1])
+    head += ''.join(f' {lab:>12s} {"Δ%":>7s}' for lab in labels[1:])
+    lines = [head, '-' * len(head)]
+    for key in metric_names():
+        row = f'{key:24s} {metric_unit(key):7s} {base[key]:12.5g}'
+        for lab in labels[1:]:
+            value = columns[lab][key]
+            change = f'{100.0 * (value - base[key]) / abs(base[key]):+7.1f}' if base[key] else '      -'
+            row += f' {value:12.5g} {change}'
+        lines.append(row)
+    return '\n'.join(lines)
+
+
+def metric_descriptions():
+    """The meaning of each metric, for --help."""
+    return '\n'.join(f'  {k:18s} {unit:7s} {doc}' for k, (unit, doc) in RIDE_METRICS.items())
