@@ -20,7 +20,7 @@ $(STAMP): constraints.txt requirements.txt setup.py setup.cfg package.xml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/chassis-lab run config/scenarios/bump_80kmh.yaml
+	$(BIN)/chassis-lab run config/scenarios/bump_80kmh.yaml --compare passive,lqr
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -93,7 +93,13 @@ def parse_override(text):
     if '=' not in text:
         raise ParameterError(f'--set expects NAME=VALUE, got {text!r}')
     name, raw = text.split('=', 1)
-    return name.strip(), yaml.safe_load(raw)
+    value = yaml.safe_load(raw)
+    if isinstance(value, str):
+        try:
+            value = float(value)   # YAML 1.1 reads 1e6 (no dot) as a string
+        except ValueError:
+            pass
+    return name.strip(), value
 
 
 def write_params_file(path, sections):

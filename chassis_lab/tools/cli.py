@@ -6,6 +6,7 @@ import sys
 from ..config import Scenario
 from ..core.params import ParameterError, describe
 from ..core.scenario import PLANT_PARAMS
+from ..core.statefbk import DesignError
 from .report import metric_descriptions, metrics_table
 
 EPILOG = f"""\
@@ -24,6 +25,12 @@ def _scenario_args(p):
                    help="suspension controller (default: the scenario's, else passive)")
     p.add_argument('--set', dest='overrides', action='append', default=[], metavar='NAME=VALUE',
                    help="override a plant parameter (e.g. duration=3) or NODE:NAME=VALUE; repeatable")
+    p.add_argument('--compare', default=None, metavar='A,B,...',
+                   help='run several controllers (e.g. passive,skyhook,lqr) and print one table '
+                   'with the change against the first')
+    p.add_argument('--plot', default=None, metavar='PNG',
+                   help='save heave, pitch acceleration and actuator forces vs time')
+    p.add_argument('--window', default=None, metavar='T0,T1', help='time window of the plot, s')
     p.add_argument('--json', action='store_true', help='print the results as JSON')
 
 
@@ -52,6 +59,18 @@ def build_parser():
                          'order, same delays, same metrics.', epilog=EPILOG)
     _scenario_args(off)
 
+    lqr = sub.add_parser('lqr', help='design the LQR suspension and print K, weights and modes',
+                         description='Design the thesis LQR (cost on body motion, body '
+                         'accelerations through a cross term, and forces) and print the gain K '
+                         '(u = -Kx) in the thesis\' state and corner order (1 FR, 2 FL, 3 RR, '
+                         '4 RL), the weights and the open- and closed-loop modes.')
+    lqr.add_argument('config', nargs='?', default=None,
+                     help='a scenario or parameter file with a suspension_lqr_node section '
+                     '(default: the thesis vehicle and weights)')
+    lqr.add_argument('--set', dest='overrides', action='append', default=[], metavar='NAME=VALUE',
+                     help='override a suspension_lqr_node parameter, e.g. lqr.w_q2=0.3')
+    lqr.add_argument('--json', action='store_true', help='print the design as JSON')
+
     bench = sub.add_parser('bench', help='measure offline, lockstep and real-time performance')
     bench.add_argument('--duration', type=float, default=5.0,
                        help='simulated seconds per graph measurement (default 5)')
@@ -59,45 +78,69 @@ def build_parser():
     return parser
 
 
-def _controller(args, scenario):
-    return args.controller or scenario.launch.get('controller', 'passive')
+def _controllers(args, scenario):
+    if args.compare:
+        return [c.strip() for c in args.compare.split(',') if c.strip()]
+    return [args.controller or scenario.launch.get('controller', 'passive')]
 
 
-def _print_results(args, label, metrics, extra):
+def _report(args, scenario, results, extra):
+    """Print the metrics of each controller's run (table or JSON) and save the plot."""
+    metrics = {name: m for name, (_, m) in results.items()}
+    if args.plot:
+        from ..core.ride import ride_model
+        from .plots import ride_comparison_plot
+        window = tuple(float(v) for v in args.window.split(',')) if args.window else None
+        ride_comparison_plot(args.plot, ride_model(scenario.vehicle),
+                             {name: snaps for name, (snaps, _) in results.items()}, window,
+                             title=f'{scenario.name} ({scenario.plant["vehicle"]} vehicle)')
     if args.json:
-        print(json.dumps({'controller': label, 'metrics': metrics, **extra}, indent=1))
+        print(json.dumps({'scenario': str(scenario.path), 'metrics': metrics, **extra}, indent=1))
     else:
-        print(metrics_table({label: metrics}))
+        print(metrics_table(metrics))
+        if args.plot:
+            print(f'\nplot: {args.plot}')
 
 
 def cmd_offline(args):
     from ..core.controllers import controller_spec
+    from ..core.metrics import ride_metrics
     from ..core.scenario import build_plant
     from ..core.simulate import run, trajectory
-    from ..core.metrics import ride_metrics
     scenario = Scenario(args.scenario, args.overrides)
-    controller = _controller(args, scenario)
-    plant = build_plant(scenario.plant, scenario.vehicle)
-    spec = controller_spec(controller)
-    law = spec.build(spec.node_values(scenario.node_values(spec.node)), plant.model)
-    snapshots = run(plant, law)
-    _print_results(args, controller, ride_metrics(plant.model, trajectory(snapshots)),
-                   {'scenario': str(scenario.path)})
+    results = {}
+    for name in _controllers(args, scenario):
+        plant = build_plant(scenario.plant, scenario.vehicle)
+        spec = controller_spec(name)
+        snapshots = run(plant, spec.build(spec.node_values(scenario.node_values(spec.node)),
+                                          plant.model))
+        results[name] = (snapshots, ride_metrics(plant.model, trajectory(snapshots)))
+    _report(args, scenario, results, {})
 
 
 def cmd_run(args):
     from .launcher import run_graph
     scenario = Scenario(args.scenario, args.overrides)
-    controller = _controller(args, scenario)
-    if not args.quiet and not args.json:
-        print(f'{scenario.name}: {scenario.launch.get("description", "")} [{controller}]',
-              file=sys.stderr)
-    _, metrics, info = run_graph(scenario, controller, mode=args.mode, domain_id=args.domain_id,
-                                 out_dir=args.out, progress=not args.quiet)
-    _print_results(args, controller, metrics, {'scenario': str(scenario.path), 'run': info})
+    results, runs = {}, {}
+    for name in _controllers(args, scenario):
+        if not args.quiet and not args.json:
+            print(f'{scenario.name}: {scenario.launch.get("description", "")} [{name}]',
+                  file=sys.stderr)
+        out = f'{args.out}/{name}' if args.out and args.compare else args.out
+        snapshots, metrics, info = run_graph(scenario, name, mode=args.mode,
+                                             domain_id=args.domain_id, out_dir=out,
+                                             progress=not args.quiet)
+        results[name], runs[name] = (snapshots, metrics), info
+    _report(args, scenario, results, {'runs': runs})
     if not args.json:
-        print(f"\nrun folder: {info['run_dir']}  ({info['wall_s']:.1f} s wall, "
-              f"{info['real_time_factor']:.2f}x real time)")
+        for name, info in runs.items():
+            print(f"run folder ({name}): {info['run_dir']}  ({info['wall_s']:.1f} s wall, "
+                  f"{info['real_time_factor']:.2f}x real time)")
+
+
+def cmd_lqr(args):
+    from .lqr_report import lqr_report
+    print(lqr_report(args.config, args.overrides, as_json=args.json))
 
 
 def cmd_bench(args):
@@ -109,10 +152,11 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     from .launcher import RunError
     try:
-        {'offline': cmd_offline, 'run': cmd_run, 'bench': cmd_bench}[args.command](args)
-    except (ParameterError, RunError) as e:
+        {'offline': cmd_offline, 'run': cmd_run, 'lqr': cmd_lqr,
+         'bench': cmd_bench}[args.command](args)
+    except (ParameterError, DesignError, RunError) as e:
         print(f'chassis-lab {args.command}: error: {e}', file=sys.stderr)
-        sys.exit(2 if isinstance(e, ParameterError) else 1)
+        sys.exit(1 if isinstance(e, RunError) else 2)
     except KeyboardInterrupt:
         print(f'chassis-lab {args.command}: interrupted; every node started was stopped',
               file=sys.stderr)

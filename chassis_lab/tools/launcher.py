@@ -32,7 +32,8 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
     Every process started is stopped before this returns, also on errors and Ctrl-C.
     """
     spec = controller_spec(controller)
-    controller_values = spec.node_values(scenario.node_values(spec.node))   # refuse before starting
+    controller_values = spec.node_values(scenario.node_values(spec.node))
+    spec.build(controller_values, ride_model(scenario.vehicle))   # refuse bad weights before starting
     out = Path(out_dir) if out_dir else run_dir_for(scenario, controller)
     out.mkdir(parents=True, exist_ok=True)
     domain = domain_id if domain_id is not None else pick_domain_id(
@@ -58,11 +59,12 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
 
     procs = NodeProcesses(out / 'logs', env)
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
-    rclpy.init()
+    context = rclpy.Context()   # our own, so a caller's rclpy is left alone
+    rclpy.init(context=context)
+    observer = StateObserver(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(observer)
     try:
-        observer = StateObserver()
-        executor = SingleThreadedExecutor()
-        executor.add_node(observer)
         procs.start(spec.node, params_files)
         plant = procs.start(PLANT_NODE, params_files)
         steps = round(scenario.plant['duration'] / scenario.plant['dt'])
@@ -88,7 +90,11 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
             raise RunError(f'observed {len(snapshots)} of {steps + 1} states on vehicle/state')
     finally:
         procs.stop_all()
-        rclpy.try_shutdown()
+        # Destroy the observer explicitly: a shut-down context keeps its DDS reader alive, and a
+        # later plant in the same domain would count it as a subscriber that never reads.
+        executor.shutdown()
+        observer.destroy_node()
+        rclpy.try_shutdown(context=context)
         signal.signal(signal.SIGTERM, previous)
 
     model = ride_model(scenario.vehicle)

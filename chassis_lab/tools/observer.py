@@ -10,8 +10,8 @@ from .. import msgs_util as mu
 class StateObserver(Node):
     """Keeps every vehicle/state snapshot by stamp (a re-sent state is kept once)."""
 
-    def __init__(self, name='chassis_lab_observer'):
-        super().__init__(name)
+    def __init__(self, name='chassis_lab_observer', context=None):
+        super().__init__(name, context=context)
         self.snapshots = {}
         self.last_status = None
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)

@@ -6,9 +6,11 @@ chassis_lab:
   ros__parameters:
     description: "thesis run: 80 km/h over a 0.1 m trapezoidal bump"
     controller: passive
+/**:
+  ros__parameters:
+    vehicle: thesis             # every node models the same car (config/vehicles/thesis.yaml)
 plant_node:
   ros__parameters:
-    vehicle: thesis
     speed: 22.222222222222222   # m/s = 80 km/h
     duration: 30.0              # s
     dt: 0.001                   # s

@@ -1,0 +1,31 @@
+"""Test session set-up: discovery stays on this host, and the session has its own domain id."""
+import os
+from pathlib import Path
+import random
+
+import pytest
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ['ROS_DOMAIN_ID'] = os.environ.get('CHASSIS_LAB_TEST_DOMAIN_ID',
+                                             str(random.SystemRandom().randrange(0, 102)))
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / 'config' / 'scenarios'
+
+
+@pytest.fixture(scope='session')
+def thesis():
+    from chassis_lab.config import load_vehicle
+    return load_vehicle('thesis')
+
+
+@pytest.fixture(scope='session')
+def physical():
+    from chassis_lab.config import load_vehicle
+    return load_vehicle('physical')
+
+
+@pytest.fixture(scope='session')
+def thesis_model(thesis):
+    from chassis_lab.core.ride import ride_model
+    return ride_model(thesis)

@@ -1,0 +1,72 @@
+"""Helpers for topic-level tests: a test node in its own rclpy context, and real node processes."""
+from contextlib import contextmanager
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from chassis_lab.config import write_params_file
+from chassis_lab.tools.graph import NodeProcesses, isolated_env
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@contextmanager
+def graph_node(name):
+    """(node, executor) in a private context, torn down afterwards."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(name, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        yield node, executor
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def spin_until(executor, condition, timeout):
+    """Spin until condition() is true; False on timeout."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        executor.spin_once(timeout_sec=0.02)
+    return condition()
+
+
+@contextmanager
+def node_processes(tmp_path, sections):
+    """Write ``sections`` ({node: params}) to a parameter file; yield (procs, params_file)."""
+    params = Path(tmp_path) / 'params.yaml'
+    write_params_file(params, sections)
+    procs = NodeProcesses(Path(tmp_path) / 'logs', isolated_env(os.environ['ROS_DOMAIN_ID']))
+    try:
+        yield procs, params
+    finally:
+        procs.stop_all()
+
+
+def chassis_lab(*args, timeout=300, **kwargs):
+    """Run the chassis-lab command line as a process; CompletedProcess with text output."""
+    return subprocess.run([sys.executable, '-m', 'chassis_lab.tools.cli', *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout, cwd=ROOT, **kwargs)
+
+
+def processes_mentioning(text):
+    """PIDs of live processes whose command line contains ``text``."""
+    pids = []
+    for proc in Path('/proc').iterdir():
+        if proc.name.isdigit():
+            try:
+                if text in (proc / 'cmdline').read_bytes().replace(b'\0', b' ').decode():
+                    pids.append(int(proc.name))
+            except OSError:
+                pass
+    return pids

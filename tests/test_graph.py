@@ -1,0 +1,141 @@
+"""The whole node graph through the launcher: equality with the offline runner, repeatability,
+comparison tables, clean shutdown (also on Ctrl-C), bad parameters, a plant restart."""
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+
+from chassis_lab.config import Scenario
+from chassis_lab.core.controllers import CONTROLLERS
+from chassis_lab.core.scenario import build_plant
+from chassis_lab.core import simulate
+from chassis_lab.tools.graph import pick_domain_id
+from conftest import ROOT, SCENARIOS
+from rosgraph import chassis_lab, graph_node, node_processes, processes_mentioning, spin_until
+
+BUMP = SCENARIOS / 'bump_80kmh.yaml'
+SHORT = ['--set', 'duration=2.5', '--set', 'road.bump.start=20.0']   # bump at t = 0.9 s
+
+
+def domain():
+    import os
+    return str(pick_domain_id(avoid=[os.environ['ROS_DOMAIN_ID']]))
+
+
+def run_json(tmp_path, *args):
+    out = tmp_path / 'run'
+    result = chassis_lab('run', BUMP, *SHORT, '--json', '--quiet', '--domain-id', domain(),
+                         '--out', out, *args)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout), out
+
+
+def offline_snapshots(controller):
+    s = Scenario(BUMP, SHORT[1::2])
+    spec = CONTROLLERS[controller]
+    plant = build_plant(s.plant, s.vehicle)
+    return simulate.run(plant, spec.build(spec.node_values(s.node_values(spec.node)), plant.model))
+
+
+
+@pytest.fixture(scope='module')
+def lqr_graph_runs(tmp_path_factory):
+    """Two lockstep graph runs (plant + suspension_lqr_node + observer) of the LQR bump."""
+    from chassis_lab.tools.launcher import run_graph
+    s = Scenario(BUMP, SHORT[1::2])
+    runs = []
+    for i in range(2):
+        snaps, metrics, info = run_graph(s, 'lqr', domain_id=int(domain()), progress=False,
+                                         out_dir=tmp_path_factory.mktemp(f'lqr{i}'))
+        runs.append((snaps, metrics, info))
+    return runs
+
+
+def test_lockstep_lqr_graph_equals_offline(lqr_graph_runs):
+    graph, metrics, _ = lqr_graph_runs[0]
+    offline = offline_snapshots('lqr')
+    assert [s.stamp_ns for s in graph] == [s.stamp_ns for s in offline]
+    assert max(np.max(np.abs(g.x - o.x)) for g, o in zip(graph, offline)) <= 1e-9
+    assert max(np.max(np.abs(g.u - o.u)) for g, o in zip(graph, offline)) <= 1e-9
+    assert max(np.max(np.abs(o.u)) for o in offline) > 100.0          # the controller acted
+
+
+def test_two_graph_runs_are_identical(lqr_graph_runs):
+    (a, ma, _), (b, mb, _) = lqr_graph_runs
+    assert all(np.array_equal(x.x, y.x) and np.array_equal(x.u, y.u) for x, y in zip(a, b))
+    assert ma == mb
+
+
+def test_launcher_metrics_equal_offline_metrics(tmp_path):
+    graph, out = run_json(tmp_path, '--controller', 'passive')
+    result = chassis_lab('offline', BUMP, *SHORT, '--controller', 'passive', '--json')
+    offline = json.loads(result.stdout)
+    for key, value in offline['metrics']['passive'].items():
+        assert graph['metrics']['passive'][key] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+    assert not processes_mentioning(str(out))                          # nothing left running
+
+
+def test_compare_prints_one_table_with_changes(tmp_path):
+    result = chassis_lab('run', BUMP, *SHORT, '--compare', 'passive,skyhook,lqr', '--quiet',
+                         '--domain-id', domain(), '--out', tmp_path / 'cmp')
+    assert result.returncode == 0, result.stderr
+    header = result.stdout.splitlines()[0].split()
+    assert header[:3] == ['metric', 'unit', 'passive'] and 'skyhook' in header and 'lqr' in header
+    row = next(l for l in result.stdout.splitlines() if l.startswith('heave_acc_rms'))
+    assert len(row.split()) == 3 + 2 * 2                               # value and Δ% per column
+    assert not processes_mentioning(str(tmp_path / 'cmp'))
+
+
+def test_ctrl_c_stops_every_node(tmp_path):
+    out = tmp_path / 'interrupted'
+    proc = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.cli', 'run', str(BUMP),
+                             '--controller', 'lqr', '--quiet', '--domain-id', domain(),
+                             '--out', str(out)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while len(processes_mentioning(str(out / 'params.yaml'))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert len(processes_mentioning(str(out / 'params.yaml'))) == 2   # plant and controller
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert 'interrupted' in err
+    assert not processes_mentioning(str(out))
+
+
+@pytest.mark.parametrize('override, words', [
+    ('speed=-1', ["'speed'"]),
+    ('suspension_lqr_node:lqr.w_r1=0', ['R must be positive definite']),
+    ('suspension_lqr_node:hold_time=-1', ["'hold_time'", '[0, 3600] s']),
+])
+def test_bad_parameters_are_refused_before_anything_starts(tmp_path, override, words):
+    result = chassis_lab('run', BUMP, '--set', override, '--controller', 'lqr', '--quiet',
+                         '--domain-id', domain(), '--out', tmp_path / 'bad')
+    assert result.returncode == 2
+    for w in words:
+        assert w in result.stderr
+
+
+def test_suspension_node_refuses_bad_weights_itself(tmp_path):
+    with node_processes(tmp_path, {'suspension_lqr_node': {'lqr.w_r1': 0.0}}) as (procs, params):
+        node = procs.start('suspension_lqr_node', [params])
+        assert node.wait(timeout=30) == 2
+        assert 'R must be positive definite' in procs.log_tail('suspension_lqr_node')
+
+
+def test_suspension_node_survives_a_plant_restart(tmp_path):
+    s = Scenario(BUMP, ['duration=0.3', 'road.bump.start=2.0'])
+    plant_values = dict(s.plant, required_commands='suspension/force_cmd', min_state_subscribers=1)
+    sections = {'plant_node': plant_values, 'suspension_lqr_node': {'law': 'lqr', 'hold_time': 0.0}}
+    with node_processes(tmp_path, sections) as (procs, params):
+        controller = procs.start('suspension_lqr_node', [params])
+        for attempt in range(2):
+            plant = procs.start('plant_node', [params])
+            assert plant.wait(timeout=60) == 0, procs.log_tail('plant_node')
+        assert controller.poll() is None                                # still serving

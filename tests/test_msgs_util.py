@@ -1,0 +1,92 @@
+"""msgs_util: every message round-trips; malformed commands are refused as specified."""
+import math
+
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+
+from chassis_lab import msgs_util as mu
+from chassis_lab.core.plant import Snapshot
+from chassis_lab.core.ride import GRAVITY
+
+
+def snapshot():
+    rng = np.random.default_rng(0)
+    return Snapshot(step=5, stamp_ns=1_234_567_891_011, x=rng.normal(size=14), u=rng.normal(size=4),
+                    road=rng.normal(size=4), road_rate=rng.normal(size=4), mu=0.8,
+                    distance=123.4, speed=22.2)
+
+
+def test_time_round_trips():
+    for ns in (0, 1, 999_999_999, 1_000_000_000, 12_345_678_901_234):
+        assert mu.time_to_ns(mu.ns_to_time(ns)) == ns
+    assert mu.ns_to_time(1_500_000_000).sec == 1 and mu.ns_to_time(1_500_000_000).nanosec == 500_000_000
+
+
+def test_state_round_trips_exactly(thesis_model):
+    snap = snapshot()
+    back = mu.decode_state(mu.encode_state(snap, thesis_model.G))
+    assert back.stamp_ns == snap.stamp_ns
+    for field in ('x', 'u', 'road', 'road_rate'):
+        np.testing.assert_array_equal(getattr(back, field), getattr(snap, field))
+    assert (back.mu, back.distance, back.speed) == (snap.mu, snap.distance, snap.speed)
+
+
+def test_state_layout_names_and_body_efforts(thesis_model):
+    snap = snapshot()
+    msg = mu.encode_state(snap, thesis_model.G)
+    assert msg.name[:7] == ['body_heave', 'body_roll', 'body_pitch', 'hub_heave_fl', 'hub_heave_fr',
+                            'hub_heave_rl', 'hub_heave_rr']
+    assert msg.name[7:] == ['body_x', 'road_fl', 'road_fr', 'road_rl', 'road_rr']
+    assert msg.effort[0] == pytest.approx(snap.u.sum())                  # net heave force
+    assert msg.position[msg.name.index('road_rl')] == snap.road[2]
+
+
+def test_state_with_other_names_is_refused(thesis_model):
+    msg = mu.encode_state(snapshot(), thesis_model.G)
+    msg.name = list(reversed(msg.name))
+    with pytest.raises(mu.MessageError):
+        mu.decode_state(msg)
+
+
+def test_command_round_trips_in_any_name_order():
+    stamp, u = mu.decode_corner_command(mu.encode_corner_command(42, [1.0, 2.0, 3.0, 4.0]))
+    assert stamp == 42 and u.tolist() == [1.0, 2.0, 3.0, 4.0]
+    msg = JointState(name=['rr', 'fl', 'rl', 'fr'], effort=[4.0, 1.0, 3.0, 2.0])
+    assert mu.decode_corner_command(msg)[1].tolist() == [1.0, 2.0, 3.0, 4.0]
+
+
+@pytest.mark.parametrize('names, effort', [
+    (['fl', 'fr', 'rl', 'rr'], [1.0, math.nan, 0.0, 0.0]),
+    (['fl', 'fr', 'rl', 'rr'], [math.inf, 0.0, 0.0, 0.0]),
+    (['fl', 'fr', 'rl', 'xx'], [0.0] * 4),
+    (['fl', 'fl', 'rl', 'rr'], [0.0] * 4),
+    (['fl', 'fr', 'rl'], [0.0] * 3),
+    (['fl', 'fr', 'rl', 'rr'], [0.0] * 3),
+    ([], []),
+])
+def test_malformed_commands_are_refused(names, effort):
+    with pytest.raises(mu.MessageError):
+        mu.decode_corner_command(JointState(name=names, effort=effort))
+
+
+def test_imu_at_rest_reads_gravity_up():
+    snap = snapshot()
+    snap.x[:] = 0.0
+    msg = mu.imu_msg(snap, np.zeros(3))
+    assert (msg.linear_acceleration.x, msg.linear_acceleration.y) == (0.0, 0.0)
+    assert msg.linear_acceleration.z == pytest.approx(GRAVITY)
+    assert msg.orientation.w == 1.0
+
+
+def test_odometry_pose_follows_rep103_angles():
+    snap = snapshot()
+    snap.x[:] = 0.0
+    snap.x[2] = 0.1                                       # pitch: nose down, about +y
+    q = mu.odom_msg(snap).pose.pose.orientation
+    assert q.y == pytest.approx(math.sin(0.05)) and q.w == pytest.approx(math.cos(0.05))
+
+
+def test_diagnostics_carry_key_values():
+    msg = mu.diagnostics_msg(5, 'plant_node', mu.LEVEL_WARN, 'x', {'dropped': 3})
+    assert msg.status[0].values[0].key == 'dropped' and msg.status[0].values[0].value == '3'

@@ -1,0 +1,146 @@
+"""plant_node at topic level: a real process, the test as its controller over real topics."""
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from chassis_lab import msgs_util as mu
+from chassis_lab.config import Scenario
+from chassis_lab.core import simulate
+from chassis_lab.core.scenario import build_plant
+from conftest import SCENARIOS
+from rosgraph import graph_node, node_processes, spin_until
+
+QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+SHORT_BUMP = ['duration=0.4', 'road.bump.start=2.0', 'force_limit=800']   # bump at t = 0.09 s
+
+
+def reference_law(snap):
+    """An arbitrary state feedback, independent of the project's laws: large enough to saturate."""
+    return -40000.0 * snap.x[7:11] - 3000.0 * snap.x[0]
+
+
+class Controller:
+    """Answers every state; at some steps first sends malformed commands."""
+
+    def __init__(self, node, bad_every=50):
+        self.states, self.diagnostics, self.odom = [], [], []
+        self.bad_sent = 0
+        self.bad_every = bad_every
+        self.pub = node.create_publisher(JointState, 'suspension/force_cmd', QOS)
+        node.create_subscription(JointState, 'vehicle/state', self.on_state, QOS)
+        node.create_subscription(DiagnosticArray, 'diagnostics', self.diagnostics.append, 100)
+        node.create_subscription(Odometry, 'vehicle/odom', self.odom.append, 100)
+
+    def on_state(self, msg):
+        self.states.append(msg)
+        snap = mu.decode_state(msg)
+        if len(self.states) % self.bad_every == 2:   # never on the final state
+            for names, effort in ((['fl', 'fr', 'rl', 'rr'], [math.nan, 0.0, 0.0, 0.0]),
+                                  (['fl', 'fr', 'rl', 'xx'], [1e9] * 4), (['fl'], [1e9])):
+                bad = JointState(name=names, effort=effort)
+                bad.header.stamp = msg.header.stamp
+                self.pub.publish(bad)
+                self.bad_sent += 1
+        self.pub.publish(mu.encode_corner_command(snap.stamp_ns, reference_law(snap)))
+
+
+def plant_sections(*overrides, **extra):
+    s = Scenario(SCENARIOS / 'bump_80kmh.yaml', overrides)
+    values = dict(s.plant, required_commands='suspension/force_cmd', min_state_subscribers=1, **extra)
+    return s, {'plant_node': values}
+
+
+def test_lockstep_plant_over_topics_matches_offline_and_survives_bad_commands(tmp_path):
+    scenario, sections = plant_sections(*SHORT_BUMP)
+    with graph_node('test_controller') as (node, ex), node_processes(tmp_path, sections) as (procs, params):
+        ctl = Controller(node)
+        plant = procs.start('plant_node', [params])
+        assert spin_until(ex, lambda: plant.poll() is not None, 60), 'plant did not finish'
+        spin_until(ex, lambda: any(s.message == 'finished' for d in ctl.diagnostics for s in d.status), 5)
+        assert plant.returncode == 0, procs.log_tail('plant_node')
+
+    steps = 400
+    stamps = [mu.time_to_ns(m.header.stamp) for m in ctl.states]
+    assert sorted(set(stamps)) == [k * 1_000_000 for k in range(steps + 1)]
+    assert all(list(m.name) == mu.STATE_JOINTS for m in ctl.states)
+    graph = {mu.time_to_ns(m.header.stamp): mu.decode_state(m) for m in ctl.states}
+    assert all(np.all(np.isfinite(s.x)) for s in graph.values())
+
+    # Oracle: the same law in the offline runner gives the same states.
+    class Law:
+        command = staticmethod(reference_law)
+    offline = simulate.run(build_plant(scenario.plant, scenario.vehicle), Law())
+    worst = max(np.max(np.abs(graph[s.stamp_ns].x - s.x)) for s in offline)
+    assert worst <= 1e-9
+    assert max(np.max(np.abs(graph[s.stamp_ns].u - s.u)) for s in offline) <= 1e-9
+    assert max(abs(s.u).max() for s in offline) == 800.0                 # saturation reached
+
+    final = [s for d in ctl.diagnostics for s in d.status if s.message == 'finished'][-1]
+    values = {kv.key: kv.value for kv in final.values}
+    assert int(values['dropped']) == ctl.bad_sent > 0
+    assert int(values['saturated']) > 0
+    odom_stamps = sorted({mu.time_to_ns(m.header.stamp) for m in ctl.odom})
+    assert odom_stamps[:3] == [0, 10_000_000, 20_000_000]               # display_rate 100 Hz
+
+
+def test_realtime_plant_holds_commands_and_goes_passive_on_timeout(tmp_path):
+    _, sections = plant_sections('duration=1.0', 'road.type=flat', mode='realtime',
+                                 realtime_rate=200.0, command_timeout=0.05)
+    states = []
+    with graph_node('test_rt') as (node, ex), node_processes(tmp_path, sections) as (procs, params):
+        pub = node.create_publisher(JointState, 'suspension/force_cmd', QOS)
+        diags = []
+        node.create_subscription(DiagnosticArray, 'diagnostics', diags.append, 100)
+
+        def on_state(msg):
+            states.append(msg)
+            stamp = mu.time_to_ns(msg.header.stamp)
+            if stamp < 300_000_000:                      # answer for 0.3 s, then fall silent
+                pub.publish(mu.encode_corner_command(stamp, [100.0] * 4))
+        node.create_subscription(JointState, 'vehicle/state', on_state, QOS)
+        plant = procs.start('plant_node', [params])
+        assert spin_until(ex, lambda: plant.poll() is not None, 60)
+        spin_until(ex, lambda: any(s.message == 'finished' for d in diags for s in d.status), 5)
+        assert plant.returncode == 0, procs.log_tail('plant_node')
+
+    snaps = sorted((mu.decode_state(m) for m in states), key=lambda s: s.stamp_ns)
+    assert np.all(np.diff([s.stamp_ns for s in snaps]) == 5_000_000)    # 200 Hz, 5 substeps
+    held = [s for s in snaps if 50_000_000 < s.stamp_ns < 300_000_000]
+    assert held and all(np.all(s.u == 100.0) for s in held)
+    late = [s for s in snaps if s.stamp_ns > 400_000_000]                # 0.3 s + timeout + slack
+    assert late and all(np.all(s.u == 0.0) for s in late)
+    final = [s for d in diags for s in d.status if s.message == 'finished'][-1]
+    assert int({kv.key: kv.value for kv in final.values}['timeouts']) > 0
+
+
+def test_bad_parameter_exits_with_its_name(tmp_path):
+    with node_processes(tmp_path, {'plant_node': {'speed': -1.0}}) as (procs, params):
+        plant = procs.start('plant_node', [params])
+        assert plant.wait(timeout=30) == 2
+        log = procs.log_tail('plant_node')
+    assert "'speed'" in log and '[0, 100] m/s' in log
+
+
+def test_missing_controller_ends_the_run_naming_the_topic(tmp_path):
+    _, sections = plant_sections('duration=1.0', startup_timeout=1.0)
+    with node_processes(tmp_path, sections) as (procs, params):
+        plant = procs.start('plant_node', [params])
+        assert plant.wait(timeout=30) == 1
+        assert 'no publisher on suspension/force_cmd' in procs.log_tail('plant_node')
+
+
+def test_silent_controller_is_named_after_the_lockstep_timeout(tmp_path):
+    _, sections = plant_sections('duration=1.0', lockstep_timeout=1.0)
+    with graph_node('silent_controller') as (node, ex), node_processes(tmp_path, sections) as (procs, params):
+        node.create_publisher(JointState, 'suspension/force_cmd', QOS)
+        node.create_subscription(JointState, 'vehicle/state', lambda m: None, QOS)
+        plant = procs.start('plant_node', [params])
+        assert spin_until(ex, lambda: plant.poll() is not None, 30)
+        log = procs.log_tail('plant_node')
+    assert plant.returncode == 1
+    assert 'suspension/force_cmd (from silent_controller)' in log

@@ -1,0 +1,117 @@
+"""The 7-DOF ride model against the spec's matrices, physics and a car's modal frequencies."""
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from chassis_lab.core import ride
+from chassis_lab.core.linsys import discretize, modes
+from chassis_lab.core.ride import ride_model, thesis_permutations
+
+
+def spec_matrices(p):
+    """The spec §2 construction, typed in independently, in the thesis' corner order 1 FR .. 4 RL."""
+    G = np.array([[1, 1, 1, 1], [-p.t_f, p.t_f, -p.t_r, p.t_r], [-p.l_f, -p.l_f, p.l_r, p.l_r]], float)
+    Ms = np.diag([p.m_s, p.I_x, p.I_y])
+    Mu = np.diag([p.m_uf, p.m_uf, p.m_ur, p.m_ur])
+    Kss = np.diag([p.k_f, p.k_f, p.k_r, p.k_r])
+    Bs = np.diag([p.b_f, p.b_f, p.b_r, p.b_r])
+    Kt = p.k_t * np.eye(4)
+    rf, rr = p.r_f, p.r_r
+    Ksr = np.array([[p.k_f + rf / 2, -rf / 2, 0, 0], [-rf / 2, p.k_f + rf / 2, 0, 0],
+                    [0, 0, p.k_r + rr / 2, -rr / 2], [0, 0, -rr / 2, p.k_r + rr / 2]])
+    M = np.block([[Ms, np.zeros((3, 4))], [np.zeros((4, 3)), Mu]])
+    Bz = np.block([[G @ Bs @ G.T, -G @ Bs], [-Bs @ G.T, Bs]])
+    Ka = np.block([[G @ Ksr @ G.T, -G @ Ksr], [-Kss @ G.T, Kt + Kss]])
+    Kb = np.vstack([np.zeros((3, 4)), Kt])
+    Ga = np.vstack([G, -np.eye(4)])
+    Mi = np.linalg.inv(M)
+    A = np.block([[np.zeros((7, 7)), np.eye(7)], [-Mi @ Ka, -Mi @ Bz]])
+    B = np.vstack([np.zeros((7, 4)), Mi @ Ga])
+    F = np.vstack([np.zeros((7, 4)), Mi @ Kb])
+    return A, B, F
+
+
+def test_thesis_vehicle_numbers_are_the_spec_table(thesis):
+    assert (thesis.m_s, thesis.I_x, thesis.I_y, thesis.k_t) == (1134.8, 305.0, 1520.0, 180000.0)
+    assert (thesis.r_f, thesis.r_r) == (2609.704, 196.6071)      # inserted raw
+    assert thesis.arb_on_wheels is False
+
+
+def test_matrices_equal_the_spec_in_thesis_corner_order(thesis, thesis_model):
+    A, B, F = spec_matrices(thesis)
+    P_x, P_c = thesis_permutations()
+    np.testing.assert_allclose(P_x @ thesis_model.A @ P_x.T, A, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(P_x @ thesis_model.B @ P_c.T, B, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(P_x @ thesis_model.F @ P_c.T, F, rtol=1e-12, atol=1e-12)
+
+
+def test_thesis_corner_order_maps_fr_first():
+    _, P_c = thesis_permutations()
+    u = np.array([1.0, 2.0, 3.0, 4.0])          # fl fr rl rr
+    np.testing.assert_array_equal(P_c @ u, [2.0, 1.0, 4.0, 3.0])   # 1 FR, 2 FL, 3 RR, 4 RL
+
+
+def test_thesis_stiffness_is_asymmetric_physical_is_symmetric(thesis_model, physical):
+    def stiffness(model):
+        M = np.diag([model.params.m_s, model.params.I_x, model.params.I_y] + [model.params.m_uf] * 2
+                    + [model.params.m_ur] * 2)
+        return -M @ model.A[7:, :7]
+    K_thesis = stiffness(thesis_model)
+    K_phys = stiffness(ride_model(physical))
+    assert not np.allclose(K_thesis, K_thesis.T)
+    np.testing.assert_allclose(K_phys, K_phys.T, rtol=1e-10, atol=1e-6)
+
+
+def test_physical_bar_gives_its_roll_stiffness(physical):
+    """Rolling the body by θ over fixed wheels, the bars add K_φ·θ to the roll moment."""
+    k_phi = (2609.704 + 196.6071) * 180.0 / math.pi            # N·m/rad, both axles
+    model = ride_model(physical)
+    no_bars = ride_model(type(physical)(**{**physical.__dict__, 'r_f': 0.0, 'r_r': 0.0}))
+    theta = 0.01
+    x = np.zeros(14)
+    x[ride.ROLL] = theta
+    moment = -(model.A[7 + ride.ROLL] - no_bars.A[7 + ride.ROLL]) @ x * physical.I_x
+    assert moment == pytest.approx(k_phi * theta, rel=1e-12)
+
+
+def test_positive_force_lifts_the_body(thesis_model):
+    acc = thesis_model.body_accelerations(np.zeros(14), np.full(4, 1000.0), np.zeros(4))
+    assert acc[0] == pytest.approx(4000.0 / thesis_model.params.m_s)
+    hub_acc = thesis_model.B[7 + 3:, :] @ np.full(4, 1000.0)
+    assert np.all(hub_acc < 0.0)
+
+
+def test_static_loads_carry_the_weight(thesis_model):
+    p = thesis_model.params
+    total = (p.m_s + 2 * p.m_uf + 2 * p.m_ur) * ride.GRAVITY
+    assert thesis_model.static_wheel_loads().sum() == pytest.approx(total, rel=1e-12)
+
+
+def test_modal_frequencies_are_a_cars(thesis_model):
+    p = thesis_model.params
+    weights = np.sqrt([p.m_s, p.I_x, p.I_y, p.m_uf, p.m_uf, p.m_ur, p.m_ur])
+    found = modes(thesis_model.A, ride.DOF_NAMES, weights)
+    assert len(found) == 7
+    body = {m.dof: m.frequency_hz for m in found if m.dof.startswith('body')}
+    hubs = [m.frequency_hz for m in found if m.dof.startswith('hub')]
+    assert set(body) == {'body_heave', 'body_roll', 'body_pitch'}
+    assert all(1.0 <= f <= 2.0 for f in body.values()), body
+    assert len(hubs) == 4 and all(10.0 <= f <= 12.0 for f in hubs), hubs
+    # independent estimate: wheel hop ≈ √((k_t + k)/m_u)
+    assert min(hubs) == pytest.approx(math.sqrt((p.k_t + p.k_r) / p.m_ur) / (2 * math.pi), rel=0.02)
+
+
+def test_discretisation_matches_an_ode_solver(thesis_model):
+    """ZOH force and a linearly varying road, against a tight adaptive integration."""
+    m, dt = thesis_model, 0.002
+    d = discretize(m.A, m.B, m.F, dt)
+    x0 = np.linspace(-0.01, 0.01, 14)
+    u = np.array([300.0, -200.0, 100.0, 50.0])
+    w0, w1 = np.array([0.0, 0.01, 0.02, -0.01]), np.array([0.005, 0.0, 0.03, 0.0])
+
+    def rhs(t, x):
+        return m.A @ x + m.B @ u + m.F @ (w0 + (w1 - w0) * t / dt)
+    ref = solve_ivp(rhs, (0.0, dt), x0, method='DOP853', rtol=1e-13, atol=1e-15).y[:, -1]
+    np.testing.assert_allclose(d.step(x0, u, w0, w1), ref, rtol=1e-9, atol=1e-12)
