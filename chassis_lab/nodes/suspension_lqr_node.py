@@ -4,7 +4,6 @@ import sys
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -16,6 +15,7 @@ from ..core.params import ParameterError
 from ..core.ride import ride_model
 from ..core.statefbk import DesignError
 from .ros_params import declare_and_validate
+from .runtime import spin_until_shutdown
 
 QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -52,12 +52,7 @@ def main(args=None):
         print(f'{SUSPENSION_NODE}: error: {e}', file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(2)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    node.destroy_node()
-    rclpy.try_shutdown()
+    spin_until_shutdown(node)
 
 
 if __name__ == '__main__':

@@ -11,7 +11,7 @@ from ..config import write_params_file
 from ..core.controllers import controller_spec
 from ..core.metrics import ride_metrics
 from ..core.ride import ride_model
-from ..core.scenario import PLANT_NODE
+from ..core.scenario import PLANT_NODE, substeps
 from ..core.simulate import trajectory
 from .graph import NodeProcesses, isolated_env, pick_domain_id
 
@@ -69,6 +69,8 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
         plant = procs.start(PLANT_NODE, params_files)
         steps = round(scenario.plant['duration'] / scenario.plant['dt'])
         final_ns = steps * round(scenario.plant['dt'] * 1e9)
+        # real time publishes once per control period of `substeps` integration steps
+        published = steps // (substeps(plant_values) if plant_values['mode'] == 'realtime' else 1) + 1
         started = time.monotonic()
         ticker = _Progress(scenario.plant['duration'], enabled=progress)
         cpu = {}
@@ -86,8 +88,8 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
             raise RunError(f'plant_node exited with code {plant.returncode}:\n'
                            + procs.log_tail(PLANT_NODE))
         snapshots = observer.ordered()
-        if len(snapshots) != steps + 1:
-            raise RunError(f'observed {len(snapshots)} of {steps + 1} states on vehicle/state')
+        if len(snapshots) != published:
+            raise RunError(f'observed {len(snapshots)} of {published} states on vehicle/state')
     finally:
         procs.stop_all()
         # Destroy the observer explicitly: a shut-down context keeps its DDS reader alive, and a

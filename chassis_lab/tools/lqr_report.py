@@ -31,6 +31,8 @@ def lqr_report(config=None, overrides=(), as_json=False):
     open_modes = modes(model.A, DOF_NAMES, weights)
     closed_modes = modes(model.A - model.B @ res.K, DOF_NAMES, weights)
     lqr_weights = {k: v for k, v in values.items() if k.startswith('lqr.')}
+    if lqr_weights['lqr.w_q1'] < 0.0:    # the thesis' rule, shown as the value it gives
+        lqr_weights['lqr.w_q1'] = 1.0 - lqr_weights['lqr.w_q2'] - lqr_weights['lqr.w_r1']
     if as_json:
         return json.dumps({
             'vehicle': values['vehicle'],

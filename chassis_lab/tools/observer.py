@@ -14,7 +14,8 @@ class StateObserver(Node):
         super().__init__(name, context=context)
         self.snapshots = {}
         self.last_status = None
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        # Deep enough for 5 s of states at 1 kHz (Fast DDS keeps about 5000 per reader anyway).
+        qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(JointState, 'vehicle/state', self.on_state, qos)
         self.create_subscription(DiagnosticArray, 'diagnostics', self.on_diagnostics, 50)
 

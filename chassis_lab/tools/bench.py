@@ -1,0 +1,155 @@
+"""chassis-lab bench: speed of the offline core, the lockstep graph and the real-time plant, with
+the bare rclpy round-trip rate between two processes as the yardstick for the graph."""
+import json
+import os
+import signal
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
+
+from ..config import Scenario, config_dir
+from ..core.controllers import controller_spec
+from ..core.scenario import build_plant
+from ..core.simulate import run
+from .graph import isolated_env, pick_domain_id
+
+ROUND_TRIPS = 3000
+
+
+def offline_rtf(duration):
+    """Real-time factor of the offline LQR bump run (simulated s per wall s)."""
+    scenario = Scenario(config_dir() / 'scenarios' / 'bump_80kmh.yaml', [f'duration={duration}'])
+    plant = build_plant(scenario.plant, scenario.vehicle)
+    spec = controller_spec('lqr')
+    law = spec.build(spec.node_values(scenario.node_values(spec.node)), plant.model)
+    start = time.perf_counter()
+    run(plant, law)
+    wall = time.perf_counter() - start
+    return {'sim_s': duration, 'wall_s': wall, 'real_time_factor': duration / wall,
+            'steps_per_s': plant.steps / wall}
+
+
+def graph_run(duration, mode, rate=None):
+    """One graph run of the LQR bump; the launcher's figures and the plant's own timing."""
+    from .launcher import run_graph
+    overrides = [f'duration={duration}', 'road.bump.start=5.0']
+    if rate:
+        overrides.append(f'realtime_rate={rate}')
+    scenario = Scenario(config_dir() / 'scenarios' / 'bump_80kmh.yaml', overrides)
+    with tempfile.TemporaryDirectory() as out:
+        _, _, info = run_graph(scenario, 'lqr', mode=mode, out_dir=out, progress=False, stats=True)
+    plant = info.get('plant', {})
+    loop_wall = max(plant.get('wall_s', 1e-9), 1e-9)   # the plant's own loop, without start-up
+    result = {'sim_s': duration, 'loop_wall_s': loop_wall, 'real_time_factor': duration / loop_wall,
+              'wall_with_startup_s': info['wall_s'], 'steps_per_s': plant.get('steps', 0) / loop_wall,
+              'cpu_s': dict(info['cpu_s'], plant_node=plant.get('cpu_s'))}
+    result['cpu_percent'] = {k: 100.0 * v / info['wall_s'] for k, v in result['cpu_s'].items() if v}
+    result['cpu_note'] = 'CPU over the whole run including start-up'
+    for key in ('rate_hz', 'target_hz', 'jitter_p50_us', 'jitter_p99_us', 'jitter_max_us',
+                'missed_periods', 'timeouts'):
+        if key in plant:
+            result[key] = plant[key]
+    return result
+
+
+def round_trip_rate():
+    """Round trips per second of a JointState between this process and an echo process."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    domain = pick_domain_id(avoid=[os.environ.get('ROS_DOMAIN_ID', '')])
+    env = isolated_env(domain)
+    os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')})
+    echo = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.bench', 'echo'], env=env,
+                            stdin=subprocess.DEVNULL, start_new_session=True)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('bench_ping', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    qos = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
+    pub = node.create_publisher(JointState, 'bench/ping', qos)
+    count = [0]
+
+    def on_pong(msg):
+        count[0] += 1
+        if count[0] < ROUND_TRIPS:
+            pub.publish(msg)
+    node.create_subscription(JointState, 'bench/pong', on_pong, qos)
+    try:
+        deadline = time.monotonic() + 30
+        while (pub.get_subscription_count() == 0 or node.count_publishers('bench/pong') == 0) \
+                and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        time.sleep(0.5)
+        msg = JointState(name=['a'] * 12, position=[0.0] * 12, velocity=[0.0] * 12, effort=[0.0] * 12)
+        start = time.perf_counter()
+        pub.publish(msg)
+        while count[0] < ROUND_TRIPS and time.perf_counter() - start < 60:
+            executor.spin_once(timeout_sec=0.1)
+        wall = time.perf_counter() - start
+    finally:
+        echo.send_signal(signal.SIGINT)
+        echo.wait(timeout=10)
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return {'round_trips': count[0], 'round_trips_per_s': count[0] / wall}
+
+
+def echo_main():
+    """The echo side of :func:`round_trip_rate` (run as its own process)."""
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+    from ..nodes.runtime import spin_until_shutdown
+    rclpy.init()
+    node = rclpy.create_node('bench_echo')
+    qos = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
+    pub = node.create_publisher(JointState, 'bench/pong', qos)
+    node.create_subscription(JointState, 'bench/ping', pub.publish, qos)
+    spin_until_shutdown(node)
+
+
+def _say(text):
+    print(text, file=sys.stderr, flush=True)
+
+
+def main(args):
+    """Run every measurement and print a summary (or JSON)."""
+    results = {'machine': {'cpus': os.cpu_count()}}
+    _say('offline core (LQR bump, 30 s simulated) ...')
+    results['offline'] = offline_rtf(30.0)
+    _say('bare rclpy round trip between two processes ...')
+    results['rclpy_round_trip'] = round_trip_rate()
+    _say(f'lockstep graph, 1 ms step, {args.duration:g} s simulated ...')
+    results['lockstep_1ms'] = graph_run(args.duration, 'lockstep')
+    for rate in (500, 1000):
+        _say(f'real-time plant at {rate} Hz, {args.duration:g} s ...')
+        results[f'realtime_{rate}hz'] = graph_run(args.duration, 'realtime', rate)
+    lock, rt = results['lockstep_1ms'], results['rclpy_round_trip']
+    results['lockstep_vs_round_trip'] = lock['steps_per_s'] / rt['round_trips_per_s']
+    if args.json:
+        print(json.dumps(results, indent=1))
+        return
+    off = results['offline']
+    print(f"offline core:        {off['real_time_factor']:8.1f}x real time ({off['steps_per_s']:.0f} steps/s)")
+    print(f"rclpy round trip:    {rt['round_trips_per_s']:8.0f} /s between two processes")
+    print(f"lockstep graph 1 ms: {lock['real_time_factor']:8.2f}x real time ({lock['steps_per_s']:.0f} "
+          f"steps/s = {results['lockstep_vs_round_trip']:.2f} of the bare round-trip rate)")
+    print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in lock['cpu_percent'].items()))
+    for rate in (500, 1000):
+        r = results[f'realtime_{rate}hz']
+        print(f"real time {rate:4d} Hz:  achieved {r.get('rate_hz', 0):7.1f} Hz, jitter p50 "
+              f"{r.get('jitter_p50_us', 0):6.0f} us p99 {r.get('jitter_p99_us', 0):6.0f} us max "
+              f"{r.get('jitter_max_us', 0):6.0f} us, missed {r.get('missed_periods', 0)} periods, "
+              f"command timeouts {r.get('timeouts', 0)}")
+        print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in r['cpu_percent'].items()))
+
+
+if __name__ == '__main__' and sys.argv[1:] == ['echo']:
+    echo_main()
