@@ -68,19 +68,21 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
         procs.start(spec.node, params_files)
         plant = procs.start(PLANT_NODE, params_files)
         steps = round(scenario.plant['duration'] / scenario.plant['dt'])
-        final_ns = steps * round(scenario.plant['dt'] * 1e9)
         # real time publishes once per control period of `substeps` integration steps
         published = steps // (substeps(plant_values) if plant_values['mode'] == 'realtime' else 1) + 1
         started = time.monotonic()
         ticker = _Progress(scenario.plant['duration'], enabled=progress)
-        cpu = {}
+        cpu, next_check = {}, 0.0
         while plant.poll() is None:
             executor.spin_once(timeout_sec=0.05)
-            ticker.show(observer.latest_ns, time.monotonic() - started)
-            _check_others(procs)
-            cpu.update({k: v for k, v in procs.cpu().items() if v is not None})
+            now = time.monotonic()
+            if now >= next_check:            # bookkeeping twice a second, not per message
+                next_check = now + 0.5
+                ticker.show(observer.received, published, scenario.plant['duration'], now - started)
+                _check_others(procs)
+                cpu.update({k: v for k, v in procs.cpu().items() if v is not None})
         drain_until = time.monotonic() + 3.0
-        while observer.latest_ns != final_ns and time.monotonic() < drain_until:
+        while observer.received < published and time.monotonic() < drain_until:
             executor.spin_once(timeout_sec=0.05)
         ticker.done()
         wall = time.monotonic() - started
@@ -129,11 +131,11 @@ class _Progress:
         self.tty = sys.stderr.isatty()
         self.last = 0.0
 
-    def show(self, latest_ns, wall):
-        if not self.enabled or latest_ns is None or wall - self.last < (0.5 if self.tty else 5.0):
+    def show(self, received, expected, duration, wall):
+        if not self.enabled or not received or wall - self.last < (0.5 if self.tty else 5.0):
             return
         self.last = wall
-        t = latest_ns * 1e-9
+        t = min(received - 1, expected - 1) / max(expected - 1, 1) * duration
         text = (f'  t = {t:7.2f} / {self.duration:g} s  ({100 * t / self.duration:5.1f} %)  '
                 f'{t / wall:5.2f}x real time')
         print(('\r' + text) if self.tty else text, end='' if self.tty else '\n', file=sys.stderr,

@@ -1,27 +1,28 @@
-"""An rclpy node that collects the plant's vehicle/state and diagnostics, for the launcher."""
+"""An rclpy node that collects the plant's vehicle/state and diagnostics, for the launcher.
+
+States are taken as serialized bytes and decoded after the run: the callback stays cheap, so the
+observer keeps up with a 1 kHz plant even on a busy machine.
+"""
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from .. import msgs_util as mu
 
 
 class StateObserver(Node):
-    """Keeps every vehicle/state snapshot by stamp (a re-sent state is kept once)."""
+    """Keeps every vehicle/state message; :meth:`ordered` gives one snapshot per stamp."""
 
     def __init__(self, name='chassis_lab_observer', context=None):
         super().__init__(name, context=context)
-        self.snapshots = {}
+        self.raw = []
         self.last_status = None
         # Deep enough for 5 s of states at 1 kHz (Fast DDS keeps about 5000 per reader anyway).
         qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(JointState, 'vehicle/state', self.on_state, qos)
+        self.create_subscription(JointState, 'vehicle/state', self.raw.append, qos, raw=True)
         self.create_subscription(DiagnosticArray, 'diagnostics', self.on_diagnostics, 50)
-
-    def on_state(self, msg):
-        snap = mu.decode_state(msg)
-        self.snapshots[snap.stamp_ns] = snap
 
     def on_diagnostics(self, msg):
         for status in msg.status:
@@ -29,10 +30,14 @@ class StateObserver(Node):
                 self.last_status = status
 
     def ordered(self):
-        """The snapshots in time order."""
-        return [self.snapshots[k] for k in sorted(self.snapshots)]
+        """The snapshots in time order, each stamp once (a re-sent state is kept once)."""
+        snaps = {}
+        for data in self.raw:
+            snap = mu.decode_state(deserialize_message(data, JointState))
+            snaps[snap.stamp_ns] = snap
+        return [snaps[k] for k in sorted(snaps)]
 
     @property
-    def latest_ns(self):
-        """Stamp of the newest state seen (ns), or None."""
-        return max(self.snapshots) if self.snapshots else None
+    def received(self):
+        """Number of state messages received so far (re-sent ones included)."""
+        return len(self.raw)
