@@ -17,7 +17,8 @@ def metrics_table(columns):
         row = f'{key:24s} {metric_unit(key):7s} {base[key]:12.5g}'
         for lab in labels[1:]:
             value = columns[lab][key]
-            change = f'{100.0 * (value - base[key]) / abs(base[key]):+7.1f}' if base[key] else '      -'
+            change = (f'{100.0 * (value - base[key]) / abs(base[key]):+7.1f}'
+                      if abs(base[key]) > 1e-9 else '      -')   # no % of numerical zero
             row += f' {value:12.5g} {change}'
         lines.append(row)
     return '\n'.join(lines)
