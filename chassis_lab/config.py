@@ -150,6 +150,12 @@ class Scenario:
             values.setdefault('vehicle', self.plant['vehicle'])
         return values
 
+    def controller(self, name):
+        """(ControllerSpec, validated node values) of controller ``name`` in this scenario."""
+        from .core.controllers import controller_spec
+        spec = controller_spec(name)
+        return spec, spec.node_values(self.node_values(spec.node))
+
     @property
     def name(self):
         """The scenario's file stem."""

@@ -8,15 +8,12 @@ import time
 
 import numpy as np
 import pytest
-from sensor_msgs.msg import JointState
 
 from chassis_lab.config import Scenario
-from chassis_lab.core.controllers import CONTROLLERS
-from chassis_lab.core.scenario import build_plant
-from chassis_lab.core import simulate
 from chassis_lab.tools.graph import pick_domain_id
+from chassis_lab.tools.offline import run_offline
 from conftest import ROOT, SCENARIOS
-from rosgraph import chassis_lab, graph_node, node_processes, processes_mentioning, spin_until
+from rosgraph import chassis_lab, node_processes, processes_mentioning
 
 BUMP = SCENARIOS / 'bump_80kmh.yaml'
 SHORT = ['--set', 'duration=2.5', '--set', 'road.bump.start=20.0']   # bump at t = 0.9 s
@@ -36,10 +33,7 @@ def run_json(tmp_path, *args):
 
 
 def offline_snapshots(controller):
-    s = Scenario(BUMP, SHORT[1::2])
-    spec = CONTROLLERS[controller]
-    plant = build_plant(s.plant, s.vehicle)
-    return simulate.run(plant, spec.build(spec.node_values(s.node_values(spec.node)), plant.model))
+    return run_offline(Scenario(BUMP, SHORT[1::2]), controller)[1]
 
 
 

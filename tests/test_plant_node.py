@@ -2,7 +2,6 @@
 import math
 
 import numpy as np
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy

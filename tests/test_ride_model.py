@@ -55,9 +55,7 @@ def test_thesis_corner_order_maps_fr_first():
 
 def test_thesis_stiffness_is_asymmetric_physical_is_symmetric(thesis_model, physical):
     def stiffness(model):
-        M = np.diag([model.params.m_s, model.params.I_x, model.params.I_y] + [model.params.m_uf] * 2
-                    + [model.params.m_ur] * 2)
-        return -M @ model.A[7:, :7]
+        return -model.M @ model.A[7:, :7]
     K_thesis = stiffness(thesis_model)
     K_phys = stiffness(ride_model(physical))
     assert not np.allclose(K_thesis, K_thesis.T)
@@ -91,8 +89,7 @@ def test_static_loads_carry_the_weight(thesis_model):
 
 def test_modal_frequencies_are_a_cars(thesis_model):
     p = thesis_model.params
-    weights = np.sqrt([p.m_s, p.I_x, p.I_y, p.m_uf, p.m_uf, p.m_ur, p.m_ur])
-    found = modes(thesis_model.A, ride.DOF_NAMES, weights)
+    found = modes(thesis_model.A, ride.DOF_NAMES, np.sqrt(np.diag(thesis_model.M)))
     assert len(found) == 7
     body = {m.dof: m.frequency_hz for m in found if m.dof.startswith('body')}
     hubs = [m.frequency_hz for m in found if m.dof.startswith('hub')]

@@ -122,6 +122,7 @@ class RideModel:
     B: np.ndarray   #: 14×4, actuator forces u (N, up on body, down on wheel)
     F: np.ndarray   #: 14×4, road heights z_r (m)
     G: np.ndarray   #: 3×4, maps corner forces to body force/moments; Gᵀ maps p to corner heights
+    M: np.ndarray   #: 7×7 mass matrix diag(m_s, I_x, I_y, m_uf, m_uf, m_ur, m_ur), kg and kg·m²
     K_sr: np.ndarray  #: 4×4 suspension stiffness with anti-roll bars, N/m
     B_s: np.ndarray   #: 4×4 damping, N·s/m
 
@@ -199,7 +200,7 @@ def ride_model(p):
     A = np.block([[np.zeros((N_DOF, N_DOF)), np.eye(N_DOF)], [-M_inv @ K_a, -M_inv @ B_z]])
     B = np.vstack([np.zeros((N_DOF, 4)), M_inv @ G_a])
     F = np.vstack([np.zeros((N_DOF, 4)), M_inv @ K_b])
-    return RideModel(params=p, A=A, B=B, F=F, G=G, K_sr=K_sr, B_s=B_s)
+    return RideModel(params=p, A=A, B=B, F=F, G=G, M=M, K_sr=K_sr, B_s=B_s)
 
 
 def thesis_permutations():

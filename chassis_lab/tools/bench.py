@@ -3,17 +3,15 @@ the bare rclpy round-trip rate between two processes as the yardstick for the gr
 import json
 import os
 import signal
-from pathlib import Path
 import subprocess
 import sys
 import tempfile
 import time
 
 from ..config import Scenario, config_dir
-from ..core.controllers import controller_spec
-from ..core.scenario import build_plant
 from ..core.simulate import run
 from .graph import isolated_env, pick_domain_id
+from .offline import offline_setup
 
 ROUND_TRIPS = 3000
 
@@ -21,9 +19,7 @@ ROUND_TRIPS = 3000
 def offline_rtf(duration):
     """Real-time factor of the offline LQR bump run (simulated s per wall s)."""
     scenario = Scenario(config_dir() / 'scenarios' / 'bump_80kmh.yaml', [f'duration={duration}'])
-    plant = build_plant(scenario.plant, scenario.vehicle)
-    spec = controller_spec('lqr')
-    law = spec.build(spec.node_values(scenario.node_values(spec.node)), plant.model)
+    plant, law = offline_setup(scenario, 'lqr')
     start = time.perf_counter()
     run(plant, law)
     wall = time.perf_counter() - start

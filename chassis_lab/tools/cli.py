@@ -103,18 +103,14 @@ def _report(args, scenario, results, extra):
 
 
 def cmd_offline(args):
-    from ..core.controllers import controller_spec
     from ..core.metrics import ride_metrics
-    from ..core.scenario import build_plant
-    from ..core.simulate import run, trajectory
+    from ..core.simulate import trajectory
+    from .offline import run_offline
     scenario = Scenario(args.scenario, args.overrides)
     results = {}
     for name in _controllers(args, scenario):
-        plant = build_plant(scenario.plant, scenario.vehicle)
-        spec = controller_spec(name)
-        snapshots = run(plant, spec.build(spec.node_values(scenario.node_values(spec.node)),
-                                          plant.model))
-        results[name] = (snapshots, ride_metrics(plant.model, trajectory(snapshots)))
+        model, snapshots = run_offline(scenario, name)
+        results[name] = (snapshots, ride_metrics(model, trajectory(snapshots)))
     _report(args, scenario, results, {})
 
 

@@ -8,7 +8,6 @@ import sys
 import time
 
 from ..config import write_params_file
-from ..core.controllers import controller_spec
 from ..core.metrics import ride_metrics
 from ..core.ride import ride_model
 from ..core.scenario import PLANT_NODE, substeps
@@ -31,9 +30,9 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
 
     Every process started is stopped before this returns, also on errors and Ctrl-C.
     """
-    spec = controller_spec(controller)
-    controller_values = spec.node_values(scenario.node_values(spec.node))
-    spec.build(controller_values, ride_model(scenario.vehicle))   # refuse bad weights before starting
+    spec, controller_values = scenario.controller(controller)
+    model = ride_model(scenario.vehicle)
+    spec.build(controller_values, model)   # refuse bad weights before anything starts
     out = Path(out_dir) if out_dir else run_dir_for(scenario, controller)
     out.mkdir(parents=True, exist_ok=True)
     domain = domain_id if domain_id is not None else pick_domain_id(
@@ -78,7 +77,7 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
             now = time.monotonic()
             if now >= next_check:            # bookkeeping twice a second, not per message
                 next_check = now + 0.5
-                ticker.show(observer.received, published, scenario.plant['duration'], now - started)
+                ticker.show(observer.received, published, now - started)
                 _check_others(procs)
                 cpu.update({k: v for k, v in procs.cpu().items() if v is not None})
         drain_until = time.monotonic() + 3.0
@@ -101,7 +100,6 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
         rclpy.try_shutdown(context=context)
         signal.signal(signal.SIGTERM, previous)
 
-    model = ride_model(scenario.vehicle)
     metrics = ride_metrics(model, trajectory(snapshots))
     info = {'run_dir': str(out), 'domain_id': domain, 'wall_s': wall,
             'real_time_factor': scenario.plant['duration'] / wall, 'cpu_s': cpu}
@@ -131,11 +129,11 @@ class _Progress:
         self.tty = sys.stderr.isatty()
         self.last = 0.0
 
-    def show(self, received, expected, duration, wall):
+    def show(self, received, expected, wall):
         if not self.enabled or not received or wall - self.last < (0.5 if self.tty else 5.0):
             return
         self.last = wall
-        t = min(received - 1, expected - 1) / max(expected - 1, 1) * duration
+        t = min(received - 1, expected - 1) / max(expected - 1, 1) * self.duration
         text = (f'  t = {t:7.2f} / {self.duration:g} s  ({100 * t / self.duration:5.1f} %)  '
                 f'{t / wall:5.2f}x real time')
         print(('\r' + text) if self.tty else text, end='' if self.tty else '\n', file=sys.stderr,

@@ -3,9 +3,8 @@ import json
 
 import numpy as np
 
-from ..config import load_vehicle, node_params
+from ..config import load_vehicle, node_params, parse_override
 from ..core.controllers import SUSPENSION_NODE, SUSPENSION_PARAMS
-from ..config import parse_override
 from ..core.linsys import modes
 from ..core.params import validate
 from ..core.ride import CORNERS, DOF_NAMES, STATE_NAMES, THESIS_CORNER_ORDER, ride_model, thesis_permutations
@@ -21,13 +20,11 @@ def lqr_report(config=None, overrides=(), as_json=False):
     values = node_params([config], SUSPENSION_NODE) if config else {}
     values.update(dict(parse_override(o) for o in overrides))
     values = validate(SUSPENSION_PARAMS, values, SUSPENSION_NODE)
-    vehicle = load_vehicle(values['vehicle'])
-    model = ride_model(vehicle)
+    model = ride_model(load_vehicle(values['vehicle']))
     res = design_ride_lqr(model, values)
     P_x, P_c = thesis_permutations()
     K_thesis = P_c @ res.K @ P_x.T
-    p = vehicle
-    weights = np.sqrt([p.m_s, p.I_x, p.I_y, p.m_uf, p.m_uf, p.m_ur, p.m_ur])
+    weights = np.sqrt(np.diag(model.M))   # a mode belongs to the coordinate with most energy
     open_modes = modes(model.A, DOF_NAMES, weights)
     closed_modes = modes(model.A - model.B @ res.K, DOF_NAMES, weights)
     lqr_weights = {k: v for k, v in values.items() if k.startswith('lqr.')}

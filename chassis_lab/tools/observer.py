@@ -1,9 +1,8 @@
-"""An rclpy node that collects the plant's vehicle/state and diagnostics, for the launcher.
+"""An rclpy node that collects the plant's vehicle/state, for the launcher.
 
 States are taken as serialized bytes and decoded after the run: the callback stays cheap, so the
 observer keeps up with a 1 kHz plant even on a busy machine.
 """
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -18,16 +17,9 @@ class StateObserver(Node):
     def __init__(self, name='chassis_lab_observer', context=None):
         super().__init__(name, context=context)
         self.raw = []
-        self.last_status = None
         # Deep enough for 5 s of states at 1 kHz (Fast DDS keeps about 5000 per reader anyway).
         qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(JointState, 'vehicle/state', self.raw.append, qos, raw=True)
-        self.create_subscription(DiagnosticArray, 'diagnostics', self.on_diagnostics, 50)
-
-    def on_diagnostics(self, msg):
-        for status in msg.status:
-            if status.name == 'plant_node':
-                self.last_status = status
 
     def ordered(self):
         """The snapshots in time order, each stamp once (a re-sent state is kept once)."""
