@@ -1,0 +1,108 @@
+"""Writing a recording: one MCAP file laid out as rosbag2's MCAP storage plugin lays it out.
+
+Profile ``ros2``; one schema per type (encoding ``ros2msg``, the complete definition); one channel
+per topic (message encoding ``cdr``, metadata ``offered_qos_profiles`` and ``topic_type_hash``);
+zstd-compressed chunks; at the end a ``rosbag2`` metadata record holding the bag metadata YAML,
+then the summary and index. A chunk is closed at ``chunk_size`` bytes or when :meth:`flush` is
+called, so a killed recorder loses at most the chunk it had open.
+"""
+import struct
+from pathlib import Path
+
+from mcap.writer import CompressionType, Writer
+import yaml
+
+from .msgdefs import field_types, message_definition, split_type
+from .qos import dump_profiles
+
+PROFILE = 'ros2'
+LIBRARY = 'chassis_lab'
+BAG_METADATA_VERSION = 9   # Jazzy
+ROS_DISTRO = 'jazzy'
+COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
+
+
+def leading_stamp(type_name):
+    """True when the type's first field is a std_msgs/Header or a builtin_interfaces/Time, so a
+    message's stamp is at bytes 4–12 of its CDR (right after the encapsulation header)."""
+    return field_types(type_name)[:1] in (['std_msgs/Header'], ['builtin_interfaces/Time'])
+
+
+def cdr_stamp_ns(data):
+    """The leading stamp (sec, nanosec) of a CDR message, in ns."""
+    endian = '<' if data[1] == 1 else '>'
+    sec, nanosec = struct.unpack_from(endian + 'iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class BagWriter:
+    """A recording being written; every topic is added once with :meth:`add_topic`."""
+
+    def __init__(self, path, chunk_size=1 << 20, compression='zstd'):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, 'wb')
+        self._mcap = Writer(self._file, chunk_size=chunk_size, compression=COMPRESSION[compression])
+        self._mcap.start(profile=PROFILE, library=LIBRARY)
+        self._schemas = {}
+        self.topics = {}     # channel id → topic metadata and counts
+        self.start_ns = self.end_ns = None
+
+    def add_topic(self, topic, type_name, offers, type_hash=''):
+        """Register ``topic`` of ``type_name`` with its publishers' offered QoS (profile dicts);
+        returns the channel id to :meth:`write` with."""
+        pkg, name = split_type(type_name)
+        type_name = f'{pkg}/msg/{name}'
+        if type_name not in self._schemas:
+            self._schemas[type_name] = self._mcap.register_schema(
+                type_name, 'ros2msg', message_definition(type_name).encode())
+        qos = dump_profiles(offers)
+        metadata = {'offered_qos_profiles': qos}
+        if type_hash:
+            metadata['topic_type_hash'] = type_hash
+        cid = self._mcap.register_channel(topic, 'cdr', self._schemas[type_name], metadata)
+        self.topics[cid] = {'name': topic, 'type': type_name, 'offered_qos_profiles': qos,
+                            'type_description_hash': type_hash, 'count': 0}
+        return cid
+
+    def write(self, channel_id, data, log_ns, publish_ns=None):
+        """Append one serialized message."""
+        info = self.topics[channel_id]
+        self._mcap.add_message(channel_id, log_time=log_ns, data=data, sequence=info['count'],
+                               publish_time=log_ns if publish_ns is None else publish_ns)
+        info['count'] += 1
+        self.start_ns = log_ns if self.start_ns is None else min(self.start_ns, log_ns)
+        self.end_ns = log_ns if self.end_ns is None else max(self.end_ns, log_ns)
+
+    def flush(self):
+        """Close the open chunk and push it to the file (what a killed recorder keeps)."""
+        self._mcap.flush()
+
+    def bag_metadata(self):
+        """The rosbag2 bag metadata (as ``ros2 bag info`` reads it) of what was written."""
+        count = sum(t['count'] for t in self.topics.values())
+        start = self.start_ns or 0
+        duration = (self.end_ns - self.start_ns) if count else 0
+        topics = [{'topic_metadata': {'name': t['name'], 'type': t['type'],
+                                      'serialization_format': 'cdr',
+                                      'offered_qos_profiles': t['offered_qos_profiles'],
+                                      'type_description_hash': t['type_description_hash']},
+                   'message_count': t['count']} for t in self.topics.values()]
+        return {'version': BAG_METADATA_VERSION, 'storage_identifier': 'mcap',
+                'duration': {'nanoseconds': duration},
+                'starting_time': {'nanoseconds_since_epoch': start},
+                'message_count': count, 'topics_with_message_count': topics,
+                'compression_format': '', 'compression_mode': '',
+                'relative_file_paths': [self.path.name],
+                'files': [{'path': self.path.name, 'starting_time': {'nanoseconds_since_epoch': start},
+                           'duration': {'nanoseconds': duration}, 'message_count': count}],
+                'custom_data': {}, 'ros_distro': ROS_DISTRO}
+
+    def close(self, metadata=None):
+        """Write ``metadata`` ({record name: {key: str}}), the rosbag2 record, summary and index."""
+        for name, values in (metadata or {}).items():
+            self._mcap.add_metadata(name, {k: str(v) for k, v in values.items()})
+        self._mcap.add_metadata('rosbag2', {'serialized_metadata': yaml.safe_dump(
+            self.bag_metadata(), sort_keys=False)})
+        self._mcap.finish()
+        self._file.close()
