@@ -14,9 +14,14 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <!-- .msg parser for the complete message definitions stored in recordings -->
+  <exec_depend>rosidl_adapter</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- mcap and mcap-ros2-support (recording and analysis) come from pip: no rosdep keys -->
 
   <test_depend>python3-pytest</test_depend>
 

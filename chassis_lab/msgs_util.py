@@ -15,6 +15,8 @@ Layouts (every topic, field and unit is tabulated in docs/interfaces.md):
 Commands (``suspension/force_cmd``) are JointState messages with names ``fl fr rl rr`` in any
 order and one effort each; :func:`decode_corner_command` refuses anything else.
 """
+from dataclasses import asdict
+import importlib
 import math
 
 from builtin_interfaces.msg import Time
@@ -23,9 +25,11 @@ from nav_msgs.msg import Odometry
 import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import String
+import yaml
 
 from .core.plant import Snapshot
-from .core.ride import CORNERS, DOF_NAMES, GRAVITY, N_DOF, PITCH, ROLL
+from .core.ride import CORNERS, DOF_NAMES, GRAVITY, N_DOF, PITCH, ROLL, RideParams
 
 BODY_FRAME = 'base_link'
 ODOM_FRAME = 'odom'
@@ -41,6 +45,17 @@ LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, 
 
 class MessageError(ValueError):
     """A message that does not have the layout chassis_lab expects."""
+
+
+def message_class(type_name):
+    """The Python class of an installed message type 'pkg/msg/Type' (LookupError if none)."""
+    parts = type_name.split('/')
+    if len(parts) != 3 or parts[1] != 'msg':
+        raise LookupError(f'not a message type: {type_name!r}')
+    try:
+        return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])
+    except (ImportError, AttributeError):
+        raise LookupError(f'message type {type_name} is not installed') from None
 
 
 # --- time -------------------------------------------------------------------------------------
@@ -83,12 +98,29 @@ def decode_state(msg):
     n = len(STATE_JOINTS)
     if not (len(msg.position) == len(msg.velocity) == len(msg.effort) == n):
         raise MessageError(f'vehicle/state arrays must each have {n} entries')
-    pos, vel, eff = (np.frombuffer(a, dtype=float) if len(a) else np.zeros(0)
-                     for a in (msg.position, msg.velocity, msg.effort))
+    # array.array from rclpy, lists from a schema-driven decoder: both become float arrays
+    pos, vel, eff = (np.asarray(a, dtype=float) for a in (msg.position, msg.velocity, msg.effort))
     return Snapshot(step=-1, stamp_ns=time_to_ns(msg.header.stamp),
                     x=np.concatenate([pos[:N_DOF], vel[:N_DOF]]), u=eff[3:N_DOF].copy(),
                     road=pos[_ROAD].copy(), road_rate=vel[_ROAD].copy(), mu=float(eff[_ROAD][0]),
                     distance=float(pos[_X]), speed=float(vel[_X]))
+
+
+# --- vehicle/description ----------------------------------------------------------------------
+
+def description_msg(plant_values, vehicle):
+    """vehicle/description: the plant's parameters and its vehicle's RideParams, as YAML."""
+    return String(data=yaml.safe_dump({'plant_node': dict(plant_values), 'vehicle': asdict(vehicle)},
+                                      sort_keys=False))
+
+
+def decode_description(msg):
+    """(plant parameter dict, RideParams) of a vehicle/description message."""
+    try:
+        data = yaml.safe_load(msg.data)
+        return data['plant_node'], RideParams(**data['vehicle'])
+    except (yaml.YAMLError, KeyError, TypeError) as e:
+        raise MessageError(f'vehicle/description is not a chassis_lab description: {e}') from None
 
 
 # --- commands ---------------------------------------------------------------------------------

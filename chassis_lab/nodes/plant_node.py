@@ -12,31 +12,37 @@ from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import String
 
 from .. import msgs_util as mu
 from ..config import load_vehicle
 from ..core.params import ParameterError
 from ..core.plant import DivergenceError
 from ..core.lockstep import LockstepGate
-from ..core.scenario import PLANT_PARAMS, build_plant, required_commands, substeps
+from ..core.scenario import PLANT_NODE, PLANT_PARAMS, build_plant, required_commands, substeps
 from ..core.timing import period_stats
 from .ros_params import declare_and_validate
+from .runtime import start_node
 
 # A short writer history keeps Fast DDS piggybacking heartbeats, so acknowledgements (and the
 # final wait for them) are prompt; subscribers buffer in their own, deeper, history.
 STATE_QOS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
 COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# Latched, like robot_description: a late subscriber (a recorder) still gets it.
+DESCRIPTION_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class PlantNode(Node):
 
     def __init__(self):
-        super().__init__('plant_node')
+        super().__init__(PLANT_NODE)
         self.values = v = declare_and_validate(self, PLANT_PARAMS)
-        self.plant = build_plant(v, load_vehicle(v['vehicle']))
+        vehicle = load_vehicle(v['vehicle'])
+        self.plant = build_plant(v, vehicle)
         self.topics = required_commands(v)
         self.realtime = v['mode'] == 'realtime'
         self.substeps = substeps(v) if self.realtime else 1
@@ -52,6 +58,10 @@ class PlantNode(Node):
         self.susp_pub = self.create_publisher(JointState, 'vehicle/suspension', 10)
         self.road_pub = self.create_publisher(JointState, 'vehicle/road', 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        description_pub = self.create_publisher(String, 'vehicle/description', DESCRIPTION_QOS)
+        description_pub.publish(mu.description_msg(v, vehicle))
+        self.own_pubs = [self.clock_pub, self.state_pub, self.odom_pub, self.imu_pub, self.susp_pub,
+                         self.road_pub, self.diag_pub, description_pub]
         for topic in self.topics:
             self.create_subscription(JointState, topic, lambda m, t=topic: self.on_command(t, m),
                                      COMMAND_QOS)
@@ -75,10 +85,13 @@ class PlantNode(Node):
     # --- start-up ---------------------------------------------------------------------------
 
     def try_start(self):
-        """Start once every required command has a publisher and enough subscribers see the state."""
+        """Start once every required command has a publisher and enough subscribers see the state
+        (and every other topic, when a recorder must not miss the first messages)."""
         missing = [t for t in self.topics if self.count_publishers(t) == 0]
         subscribers = self.count_subscribers('vehicle/state')
-        if not missing and subscribers >= self.values['min_state_subscribers']:
+        unheard = [p.topic_name for p in self.own_pubs
+                   if p.get_subscription_count() < self.values['min_subscribers']]
+        if not missing and not unheard and subscribers >= self.values['min_state_subscribers']:
             self.startup_timer.cancel()
             self.run_started = time.monotonic()
             self.publish_step()
@@ -91,7 +104,8 @@ class PlantNode(Node):
         elif time.monotonic() - self.started > self.values['startup_timeout']:
             self.fail(f'graph incomplete after {self.values["startup_timeout"]} s: no publisher on '
                       f'{", ".join(missing) or "-"}; {subscribers} of '
-                      f'{self.values["min_state_subscribers"]} vehicle/state subscribers')
+                      f'{self.values["min_state_subscribers"]} vehicle/state subscribers; fewer '
+                      f'than {self.values["min_subscribers"]} on {", ".join(unheard) or "-"}')
 
     # --- publishing -------------------------------------------------------------------------
 
@@ -234,13 +248,7 @@ class PlantNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    try:
-        node = PlantNode()
-    except (ParameterError, ValueError) as e:
-        print(f'plant_node: error: {e}', file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
+    node = start_node(PLANT_NODE, PlantNode, (ParameterError, ValueError), args)
     try:
         rclpy.spin_until_future_complete(node, node.done)
         code = node.done.result() if node.done.done() else 1

@@ -1,13 +1,32 @@
-"""The end of every node's main(): spin until Ctrl-C or an external shutdown, then clean up."""
+"""The two ends of every node's main(): start (refusing bad parameters with exit code 2), and
+spin until Ctrl-C or an external shutdown, then clean up."""
+import sys
+
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
 
-def spin_until_shutdown(node):
-    """Spin ``node`` until SIGINT/SIGTERM or rclpy shutdown; destroy it and shut rclpy down."""
+def start_node(name, factory, refused, args=None):
+    """rclpy.init, then ``factory()``; an exception in ``refused`` (a bad parameter) prints
+    ``name: error: ...`` and exits with code 2."""
+    rclpy.init(args=args)
+    try:
+        return factory()
+    except refused as e:
+        print(f'{name}: error: {e}', file=sys.stderr)
+        rclpy.try_shutdown()
+        sys.exit(2)
+
+
+def spin_until_shutdown(node, on_exit=None):
+    """Spin ``node`` until SIGINT/SIGTERM or rclpy shutdown; call ``on_exit`` (also when spinning
+    failed), destroy the node and shut rclpy down."""
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    node.destroy_node()
-    rclpy.try_shutdown()
+    finally:
+        if on_exit is not None:
+            on_exit()
+        node.destroy_node()
+        rclpy.try_shutdown()

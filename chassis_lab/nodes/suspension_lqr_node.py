@@ -1,9 +1,6 @@
 """suspension_lqr_node: active suspension. Answers every vehicle/state with suspension/force_cmd
 stamped with the state's stamp; law lqr (thesis LQR on the full state), skyhook or passive."""
-import sys
-
 import numpy as np
-import rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -15,9 +12,12 @@ from ..core.params import ParameterError
 from ..core.ride import ride_model
 from ..core.statefbk import DesignError
 from .ros_params import declare_and_validate
-from .runtime import spin_until_shutdown
+from .runtime import spin_until_shutdown, start_node
 
-QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# Deep enough that a replayed recording (open loop, 1 kHz) survives a second of this node being
+# starved of CPU; in lockstep only one state is ever waiting.
+STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
 class SuspensionNode(Node):
@@ -26,8 +26,8 @@ class SuspensionNode(Node):
         super().__init__(SUSPENSION_NODE)
         values = declare_and_validate(self, SUSPENSION_PARAMS)
         self.law = build_suspension_law(values, ride_model(load_vehicle(values['vehicle'])))
-        self.pub = self.create_publisher(JointState, SUSPENSION_TOPIC, QOS)
-        self.create_subscription(JointState, 'vehicle/state', self.on_state, QOS)
+        self.pub = self.create_publisher(JointState, SUSPENSION_TOPIC, COMMAND_QOS)
+        self.create_subscription(JointState, 'vehicle/state', self.on_state, STATE_QOS)
         self.get_logger().info(f"law {values['law']} on vehicle {values['vehicle']}, force limit "
                                f"{values['force_limit']:g} N, hold {values['hold_time']:g} s")
         K = getattr(getattr(self.law, 'law', None), 'K', None)
@@ -45,13 +45,8 @@ class SuspensionNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    try:
-        node = SuspensionNode()
-    except (ParameterError, DesignError, ValueError) as e:
-        print(f'{SUSPENSION_NODE}: error: {e}', file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
+    node = start_node(SUSPENSION_NODE, SuspensionNode, (ParameterError, DesignError, ValueError),
+                      args)
     spin_until_shutdown(node)
 
 

@@ -1,0 +1,122 @@
+"""What the recorder node does with a message, kept free of rclpy: which topics it takes, the
+times it writes, and its per-topic counts (received, written, lost in transport)."""
+from dataclasses import dataclass
+from datetime import datetime
+import re
+
+from ..core.params import Param, ParameterError
+from .writer import BagWriter, cdr_stamp_ns, leading_stamp
+
+RECORDER_NODE = 'recorder_node'
+
+RECORDER_PARAMS = (
+    Param('output', '', 'the .mcap file to write (empty: chassis_lab_<date>-<time>.mcap here)'),
+    Param('topics', '', 'comma-separated topics to record; empty: every topic, also those that '
+          'appear later'),
+    Param('exclude', '', 'regular expression of topics not to record'),
+    Param('discovery_period', 0.1, 'how often to look for new topics', 's', 0.01, 60.0),
+    Param('queue_depth', 5000, 'subscription history per topic', '', 1, 100000),
+    Param('chunk_size', 1 << 20, 'close a chunk at this many bytes (uncompressed)', 'B', 1024,
+          1 << 30),
+    Param('flush_period', 1.0, 'also close the open chunk this often (wall time): a killed '
+          'recorder loses at most this much', 's', 0.0, 3600.0),
+    Param('compression', 'zstd', 'chunk compression', choices=('zstd', 'lz4', 'none')),
+    Param('status_period', 0.5, 'publish the counts on diagnostics this often (wall time); 0: never',
+          's', 0.0, 3600.0),
+)
+
+
+def default_output():
+    return datetime.now().strftime('chassis_lab_%Y%m%d-%H%M%S.mcap')
+
+
+class TopicFilter:
+    """The topics a recorder takes: a list (empty: all) minus an exclude pattern."""
+
+    def __init__(self, topics='', exclude=''):
+        self.topics = {_absolute(t) for t in topics.split(',') if t.strip()}
+        try:
+            self.exclude = re.compile(exclude) if exclude else None
+        except re.error as e:
+            raise ParameterError(f'exclude: {exclude!r} is not a regular expression ({e})') from None
+
+    def wants(self, topic):
+        if self.topics and topic not in self.topics:
+            return False
+        return not (self.exclude and self.exclude.search(topic))
+
+
+def _absolute(topic):
+    topic = topic.strip()
+    return topic if topic.startswith('/') else '/' + topic
+
+
+COUNTS_RECORD = 'chassis_lab.recorder'
+
+
+@dataclass
+class TopicCounts:
+    received: int = 0     #: delivered to the recorder
+    written: int = 0      #: written to the file
+    lost: int = 0         #: reported lost by the middleware before delivery
+
+    @property
+    def dropped(self):
+        return self.received - self.written + self.lost
+
+
+def recorded_counts(metadata):
+    """{topic: TopicCounts} from a recording's metadata records (empty if it has none)."""
+    record = metadata.get(COUNTS_RECORD, {})
+    return {topic: TopicCounts(*(int(n) for n in value.split()))
+            for topic, value in record.items() if not topic.startswith('_')}
+
+
+class RecordingSession:
+    """A writer plus bookkeeping: one channel per topic, publish time from the header stamp."""
+
+    def __init__(self, path, chunk_size, compression):
+        self.writer = BagWriter(path, chunk_size=chunk_size, compression=compression)
+        self.counts = {}      # topic → TopicCounts
+        self._stamped = {}    # channel id → stamp at the start of the CDR
+        self._channel = {}    # topic → channel id
+
+    @property
+    def path(self):
+        return self.writer.path
+
+    def add_topic(self, topic, type_name, offers, type_hash=''):
+        cid = self.writer.add_topic(topic, type_name, offers, type_hash)
+        self._stamped[cid] = leading_stamp(type_name)
+        self._channel[topic] = cid
+        self.counts[topic] = TopicCounts()
+        return cid
+
+    def take(self, topic, data, log_ns):
+        """One message as delivered, received at ``log_ns`` on the recorder's clock."""
+        counts = self.counts[topic]
+        counts.received += 1
+        cid = self._channel[topic]
+        publish_ns = cdr_stamp_ns(data) if self._stamped[cid] else log_ns
+        self.writer.write(cid, data, log_ns, publish_ns)
+        counts.written += 1
+
+    def lost(self, topic, n):
+        self.counts[topic].lost += n
+
+    def report(self):
+        """Lines for the log: per topic received, written and lost."""
+        lines = [f'{"topic":<32} {"received":>9} {"written":>9} {"lost":>6}']
+        for topic, c in sorted(self.counts.items()):
+            lines.append(f'{topic:<32} {c.received:>9} {c.written:>9} {c.lost:>6}')
+        dropped = sum(c.dropped for c in self.counts.values())
+        lines.append(f'{len(self.counts)} topics, {sum(c.written for c in self.counts.values())} '
+                     f'messages written, {dropped} dropped')
+        return lines
+
+    def close(self):
+        """Finish the file; the counts go into a ``chassis_lab.recorder`` metadata record."""
+        meta = {f'{topic}': f'{c.received} {c.written} {c.lost}'
+                for topic, c in self.counts.items()}
+        meta['_columns'] = 'received written lost'
+        self.writer.close({COUNTS_RECORD: meta})
