@@ -2,6 +2,7 @@
 the bare rclpy round-trip rate between two processes as the yardstick for the graph."""
 import json
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
@@ -27,15 +28,31 @@ def offline_rtf(duration):
             'steps_per_s': plant.steps / wall}
 
 
-def graph_run(duration, mode, rate=None):
-    """One graph run of the LQR bump; the launcher's figures and the plant's own timing."""
+def graph_run(duration, mode, rate=None, record=False):
+    """One graph run of the LQR bump; the launcher's figures and the plant's own timing; with
+    ``record``, also the recording's size and how fast analysis reads it back."""
     from .launcher import run_graph
     overrides = [f'duration={duration}', 'road.bump.start=5.0']
     if rate:
         overrides.append(f'realtime_rate={rate}')
     scenario = Scenario(config_dir() / 'scenarios' / 'bump_80kmh.yaml', overrides)
+    recording = {}
     with tempfile.TemporaryDirectory() as out:
-        _, _, info = run_graph(scenario, 'lqr', mode=mode, out_dir=out, progress=False, stats=True)
+        _, _, info = run_graph(scenario, 'lqr', mode=mode, out_dir=out, progress=False, stats=True,
+                               record=record)
+        if record:
+            from .analysis import load_run
+            path = Path(info['recording']['path'])
+            start = time.perf_counter()
+            run = load_run(path)
+            metrics = run.metrics    # decoding and metrics, as chassis-lab analyze does them
+            read_s = time.perf_counter() - start
+            recording = {'bytes_per_sim_s': path.stat().st_size / duration,
+                         'messages': len(run.recording.messages), 'analysis_s': read_s,
+                         'analysis_messages_per_s': len(run.recording.messages) / read_s,
+                         'heave_acc_rms': metrics['heave_acc_rms'],
+                         'missing_states': info['recording']['missing_states'],
+                         'dropped': info['recording']['dropped']}
     plant = info.get('plant', {})
     loop_wall = max(plant.get('wall_s', 1e-9), 1e-9)   # the plant's own loop, without start-up
     result = {'sim_s': duration, 'loop_wall_s': loop_wall, 'real_time_factor': duration / loop_wall,
@@ -43,6 +60,8 @@ def graph_run(duration, mode, rate=None):
               'cpu_s': dict(info['cpu_s'], plant_node=plant.get('cpu_s'))}
     result['cpu_percent'] = {k: 100.0 * v / info['wall_s'] for k, v in result['cpu_s'].items() if v}
     result['cpu_note'] = 'CPU over the whole run including start-up'
+    if recording:
+        result['recording'] = recording
     for key in ('rate_hz', 'target_hz', 'jitter_p50_us', 'jitter_p99_us', 'jitter_max_us',
                 'missed_periods', 'timeouts'):
         if key in plant:
@@ -124,6 +143,8 @@ def main(args):
     results['rclpy_round_trip'] = round_trip_rate()
     _say(f'lockstep graph, 1 ms step, {args.duration:g} s simulated ...')
     results['lockstep_1ms'] = graph_run(args.duration, 'lockstep')
+    _say(f'lockstep graph, 1 ms step, recorded, {args.duration:g} s simulated ...')
+    results['lockstep_1ms_recorded'] = graph_run(args.duration, 'lockstep', record=True)
     for rate in (500, 1000):
         _say(f'real-time plant at {rate} Hz, {args.duration:g} s ...')
         results[f'realtime_{rate}hz'] = graph_run(args.duration, 'realtime', rate)
@@ -138,6 +159,14 @@ def main(args):
     print(f"lockstep graph 1 ms: {lock['real_time_factor']:8.2f}x real time ({lock['steps_per_s']:.0f} "
           f"steps/s = {results['lockstep_vs_round_trip']:.2f} of the bare round-trip rate)")
     print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in lock['cpu_percent'].items()))
+    recd = results['lockstep_1ms_recorded']
+    rec = recd['recording']
+    print(f"  ... and recorded:  {recd['real_time_factor']:8.2f}x real time; "
+          f"{rec['bytes_per_sim_s'] / 1e6:.2f} MB per simulated s, {rec['messages']} messages, "
+          f"{rec['missing_states']} states missing, drops {rec['dropped'] or 'none'}")
+    print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in recd['cpu_percent'].items()))
+    print(f"analysis read-back:  {rec['analysis_messages_per_s']:8.0f} messages/s "
+          f"({rec['analysis_s']:.2f} s for the recording above)")
     for rate in (500, 1000):
         r = results[f'realtime_{rate}hz']
         print(f"real time {rate:4d} Hz:  achieved {r.get('rate_hz', 0):7.1f} Hz, jitter p50 "

@@ -1,9 +1,11 @@
-"""chassis-lab: the umbrella command (run, offline, bench)."""
+"""chassis-lab: the umbrella command (run, offline, record, replay, analyze, lqr, bench)."""
 import argparse
 import json
 import sys
 
 from ..config import Scenario
+from ..bag.reader import RecordingError
+from ..bag.recorder import RECORDER_PARAMS
 from ..core.params import ParameterError, describe
 from ..core.scenario import PLANT_PARAMS
 from ..core.statefbk import DesignError
@@ -34,6 +36,11 @@ def _scenario_args(p):
     p.add_argument('--json', action='store_true', help='print the results as JSON')
 
 
+def _topic_args(p):
+    p.add_argument('--topics', default='', metavar='A,B,...', help='only these topics')
+    p.add_argument('--exclude', default='', metavar='REGEX', help='leave out matching topics')
+
+
 def build_parser():
     parser = argparse.ArgumentParser(
         prog='chassis-lab', formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -51,6 +58,8 @@ def build_parser():
     run.add_argument('--domain-id', type=int, default=None,
                      help='ROS_DOMAIN_ID for the graph (default: a random one in 0-101)')
     run.add_argument('--out', default=None, help='run folder (default: runs/<scenario>-<time>)')
+    run.add_argument('--no-record', dest='record', action='store_false',
+                     help='do not record the run (no recording.mcap, no report.md)')
     run.add_argument('--quiet', action='store_true', help='no progress output')
 
     off = sub.add_parser('offline', formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -71,11 +80,71 @@ def build_parser():
                      help='override a suspension_lqr_node parameter, e.g. lqr.w_q2=0.3')
     lqr.add_argument('--json', action='store_true', help='print the design as JSON')
 
+    rec = sub.add_parser('record', formatter_class=argparse.RawDescriptionHelpFormatter,
+                         help='record the topics of a running graph to an MCAP file',
+                         description='Run recorder_node in the foreground until Ctrl-C: every '
+                         'topic (or the ones named), also those that appear later, taken '
+                         'serialized and written to one rosbag2-compatible MCAP file. Uses the '
+                         'ROS_DOMAIN_ID of the environment; discovery stays on this host unless '
+                         'ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise.',
+                         epilog='recorder_node parameters:\n' + describe(RECORDER_PARAMS))
+    rec.add_argument('-o', '--output', default='', help='the .mcap file (default: '
+                     'chassis_lab_<date>-<time>.mcap here)')
+    _topic_args(rec)
+    rec.add_argument('--use-sim-time', action='store_true',
+                     help='log times on the clock topic (as chassis-lab run does in lockstep)')
+    rec.add_argument('--set', dest='overrides', action='append', default=[], metavar='NAME=VALUE',
+                     help='any other recorder_node parameter, e.g. chunk_size=65536')
+
+    rep = sub.add_parser('replay', help='publish a recording back onto its topics',
+                         description='Publish the messages of a recording (ours, a rosbag2 .mcap '
+                         'or a rosbag2 bag directory) with their recorded timing, like ros2 bag '
+                         'play; types not installed here are skipped with a warning. Rerun a '
+                         'controller on recorded data: replay --topics vehicle/state and start '
+                         'the controller node.')
+    rep.add_argument('recording', help='an .mcap file or a bag directory with metadata.yaml')
+    rep.add_argument('--rate', type=float, default=1.0, help='speed factor (default 1)')
+    rep.add_argument('--loop', action='store_true', help='play again from the start until Ctrl-C')
+    _topic_args(rep)
+    rep.add_argument('--remap', action='append', default=[], metavar='OLD:=NEW',
+                     help='publish a recorded topic under another name; repeatable')
+    rep.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+                     help='skip this many seconds from the start of the recording')
+    rep.add_argument('--clock', type=float, nargs='?', const=100.0, default=0.0, metavar='HZ',
+                     help='publish clock with the recording\'s log time, at most HZ times a '
+                     'second of log time (default 100); the recorded clock is then not replayed')
+    rep.add_argument('--delay', type=float, default=1.0, metavar='S',
+                     help='wait this long for subscribers to connect before playing (default 1)')
+    rep.add_argument('--wait-for', default='', metavar='A,B,...',
+                     help='instead of --delay, start once these topics have a subscriber')
+    rep.add_argument('--quiet', action='store_true', help='no progress output')
+
+    ana = sub.add_parser('analyze', formatter_class=argparse.RawDescriptionHelpFormatter,
+                         help='ride metrics, plots and a report from recordings (no ROS needed)',
+                         description='Read vehicle/state from recordings and print the ride '
+                         'metrics (the same the launcher prints for the run); with --compare, '
+                         'one table with the change against the first; with --plots, PNGs and '
+                         'report.md in a folder. A recording whose recorder was killed is read '
+                         'up to its last complete chunk, and the output says so.',
+                         epilog='ride metrics:\n' + metric_descriptions())
+    ana.add_argument('recording', help='an .mcap file or a bag directory')
+    ana.add_argument('--compare', nargs='+', default=[], metavar='OTHER',
+                     help='more recordings, compared with the first')
+    ana.add_argument('--plots', default=None, metavar='DIR', help='write PNGs and report.md here')
+    ana.add_argument('--window', default=None, metavar='T0,T1', help='time window of the plots, s')
+    ana.add_argument('--vehicle', default=None,
+                     help='vehicle parameter set, when the recording has no vehicle/description')
+    ana.add_argument('--json', action='store_true', help='print the results as JSON')
+
     bench = sub.add_parser('bench', help='measure offline, lockstep and real-time performance')
     bench.add_argument('--duration', type=float, default=5.0,
                        help='simulated seconds per graph measurement (default 5)')
     bench.add_argument('--json', action='store_true', help='print the results as JSON')
     return parser
+
+
+def _window(args):
+    return tuple(float(v) for v in args.window.split(',')) if args.window else None
 
 
 def _controllers(args, scenario):
@@ -90,9 +159,8 @@ def _report(args, scenario, results, extra):
     if args.plot:
         from ..core.ride import ride_model
         from .plots import ride_comparison_plot
-        window = tuple(float(v) for v in args.window.split(',')) if args.window else None
         ride_comparison_plot(args.plot, ride_model(scenario.vehicle),
-                             {name: snaps for name, (snaps, _) in results.items()}, window,
+                             {name: snaps for name, (snaps, _) in results.items()}, _window(args),
                              title=f'{scenario.name} ({scenario.plant["vehicle"]} vehicle)')
     if args.json:
         print(json.dumps({'scenario': str(scenario.path), 'metrics': metrics, **extra}, indent=1))
@@ -115,23 +183,113 @@ def cmd_offline(args):
 
 
 def cmd_run(args):
-    from .launcher import run_graph
+    from pathlib import Path
+    from .launcher import run_dir_for, run_graph
     scenario = Scenario(args.scenario, args.overrides)
+    controllers = _controllers(args, scenario)
+    # several controllers: one folder with a folder per controller and the comparison report
+    base = Path(args.out) if args.out else (run_dir_for(scenario, 'compare') if args.compare
+                                            else None)
     results, runs = {}, {}
-    for name in _controllers(args, scenario):
+    for name in controllers:
         if not args.quiet and not args.json:
             print(f'{scenario.name}: {scenario.launch.get("description", "")} [{name}]',
                   file=sys.stderr)
-        out = f'{args.out}/{name}' if args.out and args.compare else args.out
+        out = base / name if base is not None and args.compare else base
         snapshots, metrics, info = run_graph(scenario, name, mode=args.mode,
                                              domain_id=args.domain_id, out_dir=out,
-                                             progress=not args.quiet)
+                                             progress=not args.quiet, record=args.record)
         results[name], runs[name] = (snapshots, metrics), info
-    _report(args, scenario, results, {'runs': runs})
+    extra = {'runs': runs}
+    if args.compare and args.record:
+        from .analysis import load_run, write_report
+        recorded = {name: load_run(info['recording']['path'], label=name)
+                    for name, info in runs.items()}
+        extra['report'] = str(write_report(recorded, base)[0])
+    _report(args, scenario, results, extra)
     if not args.json:
         for name, info in runs.items():
-            print(f"run folder ({name}): {info['run_dir']}  ({info['wall_s']:.1f} s wall, "
+            where = (f"recording {info['recording']['path']}, report {info['recording']['report']}"
+                     if args.record else f"run folder {info['run_dir']}")
+            print(f"{name}: {where}  ({info['wall_s']:.1f} s wall, "
                   f"{info['real_time_factor']:.2f}x real time)")
+        if 'report' in extra:
+            print(f"comparison report: {extra['report']}")
+
+
+def cmd_record(args):
+    import os
+    from ..nodes import recorder_node
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    values = {'output': args.output, 'topics': args.topics, 'exclude': args.exclude}
+    for item in args.overrides:
+        if '=' not in item:
+            raise ParameterError(f'--set expects NAME=VALUE, got {item!r}')
+        name, value = item.split('=', 1)
+        values[name.strip()] = value
+    ros_args = ['--ros-args']
+    for name, value in values.items():
+        if value != '':
+            ros_args += ['-p', f'{name}:={value}']
+    if args.use_sim_time:
+        ros_args += ['-p', 'use_sim_time:=true']
+    recorder_node.main(args=ros_args)
+
+
+def cmd_replay(args):
+    import os
+    import rclpy
+    from ..bag.reader import open_recording
+    from .replay import ReplayOptions, parse_remaps, play
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    split = lambda text: [t.strip() for t in text.split(',') if t.strip()]   # noqa: E731
+    try:
+        options = ReplayOptions(rate=args.rate, loop=args.loop, topics=split(args.topics),
+                                exclude=args.exclude, remap=parse_remaps(args.remap),
+                                start_offset=args.start_offset, clock=args.clock, delay=args.delay,
+                                wait_for=split(args.wait_for), progress=not args.quiet)
+    except ValueError as e:
+        raise ParameterError(str(e)) from None
+    if options.rate <= 0:
+        raise ParameterError(f'--rate must be positive, not {options.rate:g}')
+    recording = open_recording(args.recording)
+    for line in recording.recovery:
+        print(f'warning: {line}', file=sys.stderr)
+    from rclpy.signals import SignalHandlerOptions
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)   # Ctrl-C: KeyboardInterrupt
+    try:
+        sent = play(recording, options)
+    finally:
+        rclpy.try_shutdown()
+    if not args.quiet:
+        print(f'replayed {sent} messages from {args.recording}', file=sys.stderr)
+
+
+def cmd_analyze(args):
+    from pathlib import Path
+    from .analysis import load_run, recording_summary, write_report
+    runs = {}
+    for path in [args.recording] + args.compare:
+        run = load_run(path, vehicle=args.vehicle)
+        label = run.label
+        while label in runs:     # two recordings with the same folder name
+            label += "'"
+        runs[label] = run
+    metrics = {label: run.metrics for label, run in runs.items()}
+    report = write_report(runs, Path(args.plots), _window(args))[0] if args.plots else None
+    if args.json:
+        print(json.dumps({'metrics': metrics, 'recordings': {
+            label: {'path': str(run.recording.path), 'complete': run.recording.complete,
+                    'recovery': run.recording.recovery, 'states': len(run.snapshots),
+                    'messages': len(run.recording.messages)} for label, run in runs.items()},
+            'report': str(report) if report else None}, indent=1))
+        return
+    print(metrics_table(metrics))
+    for label, run in runs.items():
+        print(f'\n{label}:')
+        print('\n'.join(line for line in recording_summary(run) if line.startswith('- ')))
+    if report:
+        print(f'\nreport: {report}')
 
 
 def cmd_lqr(args):
@@ -148,11 +306,11 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     from .launcher import RunError
     try:
-        {'offline': cmd_offline, 'run': cmd_run, 'lqr': cmd_lqr,
-         'bench': cmd_bench}[args.command](args)
-    except (ParameterError, DesignError, RunError) as e:
+        {'offline': cmd_offline, 'run': cmd_run, 'record': cmd_record, 'replay': cmd_replay,
+         'analyze': cmd_analyze, 'lqr': cmd_lqr, 'bench': cmd_bench}[args.command](args)
+    except (ParameterError, DesignError, RunError, RecordingError) as e:
         print(f'chassis-lab {args.command}: error: {e}', file=sys.stderr)
-        sys.exit(1 if isinstance(e, RunError) else 2)
+        sys.exit(1 if isinstance(e, (RunError, RecordingError)) else 2)
     except KeyboardInterrupt:
         print(f'chassis-lab {args.command}: interrupted; every node started was stopped',
               file=sys.stderr)

@@ -1,4 +1,10 @@
-"""chassis-lab run: the scenario through the real node graph, one process per node."""
+"""chassis-lab run: the scenario through the real node graph, one process per node, recorded.
+
+Start order: recorder (it must hear everything), controller, plant; the plant waits until the
+controller publishes, the observer, controller and recorder hear vehicle/state and the recorder
+hears every other plant topic. After the run the recorder is given time to take the last states,
+then every node is stopped with SIGINT and the recording is read back for the report.
+"""
 from datetime import datetime
 import json
 import os
@@ -7,6 +13,7 @@ import signal
 import sys
 import time
 
+from ..bag.recorder import RECORDER_NODE
 from ..config import write_params_file
 from ..core.metrics import ride_metrics
 from ..core.ride import ride_model
@@ -25,9 +32,11 @@ def run_dir_for(scenario, controller, base='runs'):
 
 
 def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir=None,
-              progress=True, stats=False):
+              progress=True, stats=False, record=True):
     """Run ``scenario`` through the node graph; return (snapshots, metrics, info).
 
+    With ``record``, the run folder also gets recording.mcap and, read back from it, report.md
+    with its plots; ``info['recording']`` says where and what the recorder dropped.
     Every process started is stopped before this returns, also on errors and Ctrl-C.
     """
     spec, controller_values = scenario.controller(controller)
@@ -44,12 +53,20 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
                         min_state_subscribers=2)   # the controller and our observer
     if mode:
         plant_values['mode'] = mode
+    node_values = {}
+    recording = out / 'recording.mcap'
+    if record:
+        plant_values.update(min_state_subscribers=3, min_subscribers=1)
+        # Lockstep: log times on the simulation clock the plant publishes.
+        node_values[RECORDER_NODE] = {'output': str(recording.resolve()),
+                                      'use_sim_time': plant_values['mode'] == 'lockstep'}
     stats_path = out / 'plant_stats.json'
     if stats:
         plant_values['stats_file'] = str(stats_path.resolve())
     # Every node gets its complete, validated parameters: the run folder says exactly what ran.
     params_file = out / 'params.yaml'
-    write_params_file(params_file, {PLANT_NODE: plant_values, spec.node: controller_values})
+    write_params_file(params_file, {PLANT_NODE: plant_values, spec.node: controller_values,
+                                    **node_values})
     params_files = [params_file.resolve()]
 
     import rclpy
@@ -64,7 +81,14 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(observer)
     try:
+        if record:
+            procs.start(RECORDER_NODE, params_files)
+            _spin_until(executor, procs, lambda: RECORDER_NODE in observer.get_node_names(),
+                        'the recorder to start')
         procs.start(spec.node, params_files)
+        if record:   # the controller only answers states: the recorder must hear its first one
+            _spin_until(executor, procs, lambda: observer.subscribes(RECORDER_NODE, '/' + spec.topic),
+                        f'the recorder to subscribe to {spec.topic}')
         plant = procs.start(PLANT_NODE, params_files)
         steps = round(scenario.plant['duration'] / scenario.plant['dt'])
         # real time publishes once per control period of `substeps` integration steps
@@ -91,6 +115,11 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
         snapshots = observer.ordered()
         if len(snapshots) != published:
             raise RunError(f'observed {len(snapshots)} of {published} states on vehicle/state')
+        if record:   # let the recorder take the last states before it is stopped
+            _spin_until(executor, procs,
+                        lambda: observer.recorder_received('/vehicle/state') >= observer.received,
+                        'the recorder to receive every state', timeout=5.0, fail=False,
+                        ended_ok=(PLANT_NODE,))
     finally:
         procs.stop_all()
         # Destroy the observer explicitly: a shut-down context keeps its DDS reader alive, and a
@@ -105,8 +134,47 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
             'real_time_factor': scenario.plant['duration'] / wall, 'cpu_s': cpu}
     if stats and stats_path.exists():
         info['plant'] = json.loads(stats_path.read_text())
+    if record:
+        info['recording'] = _report_recording(recording, controller, len(snapshots))
     (out / 'metrics.json').write_text(json.dumps({'metrics': metrics, 'run': info}, indent=1))
     return snapshots, metrics, info
+
+
+def _report_recording(path, label, states):
+    """Read the recording back, write its report; what it holds and what the recorder lost."""
+    from ..bag.reader import RecordingError
+    from ..bag.recorder import recorded_counts
+    from .analysis import load_run, write_report
+    try:
+        run = load_run(path, label=label)
+    except RecordingError as e:
+        raise RunError(f'the recording is unreadable: {e}') from None
+    report, _, _ = write_report({label: run}, path.parent)
+    dropped = {t: c.dropped for t, c in recorded_counts(run.recording.metadata).items()
+               if c.dropped}
+    missing = states - len(run.snapshots)
+    if missing or dropped or not run.recording.complete:
+        print(f'warning: the recording misses {missing} of {states} states; recorder drops: '
+              f'{dropped or "none"}; {"; ".join(run.recording.recovery)}', file=sys.stderr)
+    return {'path': str(path), 'report': str(report), 'messages': len(run.recording.messages),
+            'states': len(run.snapshots), 'missing_states': missing, 'dropped': dropped}
+
+
+def _spin_until(executor, procs, condition, what, timeout=15.0, fail=True, ended_ok=()):
+    """Spin the observer until ``condition()``; a node that exits meanwhile (other than those
+    in ``ended_ok``) ends the run."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            if fail:
+                raise RunError(f'gave up waiting {timeout:g} s for {what}')
+            print(f'warning: gave up waiting {timeout:g} s for {what}', file=sys.stderr)
+            return
+        executor.spin_once(timeout_sec=0.05)
+        for name, code in procs.exited().items():
+            if name not in ended_ok:
+                raise RunError(f'{name} exited with code {code} while waiting for {what}:\n'
+                               + procs.log_tail(name))
 
 
 def _raise_interrupt(signum, frame):

@@ -1,14 +1,17 @@
-"""An rclpy node that collects the plant's vehicle/state, for the launcher.
+"""An rclpy node that collects the plant's vehicle/state (and the recorder's counts), for the
+launcher.
 
 States are taken as serialized bytes and decoded after the run: the callback stays cheap, so the
 observer keeps up with a 1 kHz plant even on a busy machine.
 """
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from .. import msgs_util as mu
+from ..bag.recorder import RECORDER_NODE
 
 
 class StateObserver(Node):
@@ -20,6 +23,21 @@ class StateObserver(Node):
         # Deep enough for 5 s of states at 1 kHz (Fast DDS keeps about 5000 per reader anyway).
         qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(JointState, 'vehicle/state', self.raw.append, qos, raw=True)
+        self.recorder_counts = {}
+        self.create_subscription(DiagnosticArray, 'diagnostics', self.on_diagnostics, 10)
+
+    def on_diagnostics(self, msg):
+        for status in msg.status:
+            if status.name == RECORDER_NODE:
+                self.recorder_counts = {kv.key: kv.value for kv in status.values}
+
+    def recorder_received(self, topic):
+        """Messages the recorder says it has received on ``topic`` (0 before it says)."""
+        return int(self.recorder_counts.get(f'{topic} received', 0))
+
+    def subscribes(self, node_name, topic):
+        """True once ``node_name`` has a subscription on ``topic`` in the graph."""
+        return any(i.node_name == node_name for i in self.get_subscriptions_info_by_topic(topic))
 
     def ordered(self):
         """The snapshots in time order, each stamp once (a re-sent state is kept once)."""

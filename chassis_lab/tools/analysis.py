@@ -1,0 +1,119 @@
+"""chassis-lab analyze: metrics, plots and a report from recordings, without ROS.
+
+The vehicle/state messages of a recording are decoded with the definition stored in it and turned
+into snapshots by msgs_util, the same code the launcher's observer uses, so the metrics of a
+recording equal the ones the launcher printed for that run. The vehicle comes from the recorded
+vehicle/description (or is named with ``vehicle``).
+"""
+from dataclasses import dataclass
+from pathlib import Path
+
+from .. import msgs_util as mu
+from ..bag.reader import RecordingError, open_recording
+from ..bag.recorder import recorded_counts
+from ..core.metrics import ride_metrics
+from ..core.ride import ride_model
+from ..core.simulate import trajectory
+from .report import metrics_table
+
+STATE_TOPIC = '/vehicle/state'
+DESCRIPTION_TOPIC = '/vehicle/description'
+
+
+@dataclass
+class RecordedRun:
+    """What a recording says about one run."""
+
+    label: str
+    recording: object      #: bag.reader.Recording
+    model: object          #: RideModel of the recorded vehicle
+    plant: dict            #: plant_node parameters (empty if not recorded)
+    snapshots: list
+
+    @property
+    def metrics(self):
+        return ride_metrics(self.model, trajectory(self.snapshots))
+
+
+def label_of(path):
+    """A short name for a recording: its run folder, or its file stem."""
+    path = Path(path)
+    if path.name == 'recording.mcap' or path.is_dir():
+        return path.parent.name if path.is_file() else path.name
+    return path.stem
+
+
+def load_run(path, vehicle=None, label=None):
+    """Read the ride run in a recording; RecordingError when it has none."""
+    rec = open_recording(path)
+    if STATE_TOPIC not in rec.topics or not rec.topics[STATE_TOPIC].count:
+        raise RecordingError(f'{path}: no {STATE_TOPIC} messages (topics: '
+                             f'{", ".join(sorted(rec.topics)) or "none"})')
+    plant = {}
+    if vehicle is not None:
+        from ..config import load_vehicle
+        params = load_vehicle(vehicle)
+    elif rec.topics.get(DESCRIPTION_TOPIC) and rec.topics[DESCRIPTION_TOPIC].count:
+        plant, params = mu.decode_description(rec.decoded(DESCRIPTION_TOPIC)[-1][1])
+    else:
+        raise RecordingError(f'{path}: no {DESCRIPTION_TOPIC} recorded; name the vehicle '
+                             '(--vehicle thesis)')
+    snaps = {}
+    for _, msg in rec.decoded(STATE_TOPIC):
+        snap = mu.decode_state(msg)
+        snaps[snap.stamp_ns] = snap     # a re-sent state is kept once
+    return RecordedRun(label or label_of(path), rec, ride_model(params), plant,
+                       [snaps[k] for k in sorted(snaps)])
+
+
+def recording_summary(run):
+    """Markdown lines: the recording's files, span, completeness and per-topic counts."""
+    rec = run.recording
+    lines = [f'- file: `{", ".join(str(f) for f in rec.files)}`',
+             f'- {len(rec.messages)} messages, {rec.duration_ns * 1e-9:.3f} s of log time, '
+             f'{len(run.snapshots)} states from t = {run.snapshots[0].t:.3f} to '
+             f'{run.snapshots[-1].t:.3f} s']
+    if run.plant:
+        p = run.plant
+        lines.append(f"- plant: {p.get('mode')} mode, vehicle {p.get('vehicle')}, road "
+                     f"{p.get('road.type')}, dt {p.get('dt')} s, speed {p.get('speed'):.3g} m/s")
+    lines += [f'- **incomplete**: {line}' for line in rec.recovery]
+    counts = recorded_counts(rec.metadata)
+    lines += ['', '| topic | type | messages | received by the recorder | dropped |',
+              '|---|---|---:|---:|---:|']
+    for name, topic in sorted(rec.topics.items()):
+        c = counts.get(name)
+        lines.append(f'| `{name}` | {topic.type} | {topic.count} | {c.received if c else "-"} | '
+                     f'{c.dropped if c else "-"} |')
+    return lines
+
+
+def _markdown_table(metrics):
+    text = metrics_table(metrics).splitlines()
+    return ['```', *text, '```']
+
+
+def write_report(runs, out_dir, window=None):
+    """report.md and the PNGs of ``runs`` (label → RecordedRun) in ``out_dir``; returns
+    (report path, figures, metrics)."""
+    from .plots import event_window, report_figures
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    first = next(iter(runs.values()))
+    metrics = {label: run.metrics for label, run in runs.items()}
+    series = {k: r.snapshots for k, r in runs.items()}
+    window = window or event_window(first.model, series)
+    figures = report_figures(out_dir, first.model, series, window, title=', '.join(runs))
+    lines = [f'# chassis_lab run report: {", ".join(runs)}', '', '## Ride metrics', '']
+    if len(runs) > 1:
+        lines += [f'Changes are against `{first.label}`.', '']
+    lines += _markdown_table(metrics) + ['', '## Plots', '']
+    if window:
+        lines += [f'Time window {window[0]:.2f}–{window[1]:.2f} s (metrics: the whole run).', '']
+    for stem, (caption, path) in figures.items():
+        lines += [f'### {caption}', '', f'![{caption}]({path.name})', '']
+    for label, run in runs.items():
+        lines += [f'## Recording: {label}', ''] + recording_summary(run) + ['']
+    report = out_dir / 'report.md'
+    report.write_text('\n'.join(lines))
+    return report, figures, metrics

@@ -1,0 +1,139 @@
+"""chassis-lab replay: publish a recording back onto its topics, like ``ros2 bag play``.
+
+Messages go out serialized, exactly as recorded, in log-time order and at their recorded spacing
+divided by ``rate``. Publishers offer the QoS the recorded publishers offered where they agree.
+Topics whose type is not installed here are skipped with one warning each.
+"""
+from dataclasses import dataclass, field
+import re
+import sys
+import time
+
+from .. import msgs_util as mu
+from ..bag.qos import offer_for
+
+CLOCK_TOPIC = '/clock'
+
+
+@dataclass
+class ReplayOptions:
+    rate: float = 1.0
+    loop: bool = False
+    topics: list = field(default_factory=list)     #: only these (empty: all)
+    exclude: str = ''                              #: regular expression of topics to leave out
+    remap: dict = field(default_factory=dict)      #: recorded name → published name
+    start_offset: float = 0.0                      #: s of log time skipped at the start
+    clock: float = 0.0                             #: publish clock at this rate (Hz); 0: no
+    delay: float = 1.0                             #: s between creating publishers and playing
+    wait_for: list = field(default_factory=list)   #: topics that must have a subscriber first
+    progress: bool = True
+
+
+def parse_remaps(items):
+    """{'old': 'new'} of ['old:=new', ...], names made absolute."""
+    out = {}
+    for item in items:
+        if ':=' not in item:
+            raise ValueError(f'--remap {item!r}: expected OLD:=NEW')
+        old, new = item.split(':=', 1)
+        out[_absolute(old)] = _absolute(new)
+    return out
+
+
+def _absolute(topic):
+    return topic if topic.startswith('/') else '/' + topic
+
+
+def select_topics(recording, options, warn=print):
+    """{recorded topic: (published name, message class)} to play; warns once per skipped type."""
+    wanted = {_absolute(t) for t in options.topics}
+    exclude = re.compile(options.exclude) if options.exclude else None
+    chosen = {}
+    for name, topic in sorted(recording.topics.items()):
+        if (wanted and name not in wanted) or (exclude and exclude.search(name)):
+            continue
+        if options.clock and name == CLOCK_TOPIC:
+            warn(f'warning: not replaying the recorded {CLOCK_TOPIC}: --clock publishes it')
+            continue
+        try:
+            cls = mu.message_class(topic.type)
+        except LookupError:
+            warn(f'warning: skipping {name}: its type {topic.type} is not installed here '
+                 f'({topic.count} messages)')
+            continue
+        chosen[name] = (options.remap.get(name, name), cls)
+    missing = wanted - set(recording.topics)
+    if missing:
+        warn(f'warning: not in the recording: {", ".join(sorted(missing))}')
+    return chosen
+
+
+def play(recording, options, context=None):
+    """Publish the recording; returns the number of messages published.
+
+    Ctrl-C (KeyboardInterrupt) stops it cleanly: initialise rclpy without its signal handlers,
+    or the context is gone before the interrupt reaches us."""
+    import rclpy
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+
+    chosen = select_topics(recording, options, warn=lambda s: print(s, file=sys.stderr))
+    t0 = recording.start_ns + int(options.start_offset * 1e9)
+    messages = [m for m in recording.messages if m.topic in chosen and m.log_ns >= t0]
+    if not messages:
+        print('nothing to replay', file=sys.stderr)
+        return 0
+    node = Node('chassis_lab_replay', context=context, enable_rosout=False,
+                start_parameter_services=False)
+    try:
+        pubs = {name: node.create_publisher(cls, out, offer_for(recording.topics[name].offers))
+                for name, (out, cls) in chosen.items()}
+        clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, 10) if options.clock else None
+        sent = [0]
+        try:
+            _wait_for_subscribers(node, pubs, chosen, options)
+            while True:
+                _play_once(messages, pubs, clock_pub, options, sent)
+                if not options.loop:
+                    break
+        except KeyboardInterrupt:
+            print('stopped (Ctrl-C)', file=sys.stderr)
+        for pub in pubs.values():   # the last messages reach reliable subscribers before we exit
+            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
+        return sent[0]
+    finally:
+        node.destroy_node()
+
+
+def _wait_for_subscribers(node, pubs, chosen, options):
+    """Give subscribers ``delay`` s to connect, or until every ``wait_for`` topic has one."""
+    by_output = {out: pubs[name] for name, (out, _) in chosen.items()}
+    waits = [by_output[_absolute(t)] for t in options.wait_for if _absolute(t) in by_output]
+    deadline = time.monotonic() + (30.0 if waits else options.delay)
+    while time.monotonic() < deadline:
+        if waits and all(p.get_subscription_count() > 0 for p in waits):
+            return
+        time.sleep(0.02)
+
+
+def _play_once(messages, pubs, clock_pub, options, sent):
+    first = messages[0].log_ns
+    span = (messages[-1].log_ns - first) * 1e-9
+    clock_period_ns = int(1e9 / options.clock) if options.clock else 0
+    next_clock = first
+    started = time.monotonic()
+    next_note = started + 5.0
+    for i, m in enumerate(messages):
+        due = started + (m.log_ns - first) * 1e-9 / options.rate
+        delay = due - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        if clock_pub is not None and m.log_ns >= next_clock:
+            clock_pub.publish(mu.clock_msg(m.log_ns))
+            next_clock = m.log_ns + clock_period_ns
+        pubs[m.topic].publish(m.data)
+        sent[0] += 1
+        if options.progress and time.monotonic() >= next_note:
+            next_note += 5.0
+            print(f'  replayed {(m.log_ns - first) * 1e-9:7.2f} / {span:.2f} s ({i + 1} messages)',
+                  file=sys.stderr, flush=True)

@@ -1,0 +1,236 @@
+"""Recording a real graph run: the file as rosbag2 tools expect it, read back by the independent
+rosbags reader; analysis equal to the launcher; a recorder stopped by SIGTERM or killed by SIGKILL;
+and a controller rerun on the recording by replay, answering exactly as it did in the run."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from mcap.reader import make_reader
+import numpy as np
+import pytest
+import yaml
+
+from chassis_lab.bag.msgdefs import message_definition
+from chassis_lab.config import Scenario
+from chassis_lab.tools.analysis import load_run
+from chassis_lab.tools.offline import run_offline
+from conftest import ROOT, SCENARIOS
+from rosgraph import chassis_lab, graph_node, spin_until
+
+BUMP = SCENARIOS / 'bump_80kmh.yaml'
+SHORT = ['duration=1.5', 'road.bump.start=10.0']   # bump at t = 0.45 s
+SETS = [a for s in SHORT for a in ('--set', s)]
+
+
+@pytest.fixture(scope='module')
+def recorded(tmp_path_factory):
+    """chassis-lab run of the LQR bump, recorded (the default); its JSON output and folder."""
+    out = tmp_path_factory.mktemp('recorded') / 'run'
+    result = chassis_lab('run', BUMP, *SETS, '--controller', 'lqr', '--json', '--quiet',
+                         '--domain-id', os.environ['ROS_DOMAIN_ID'], '--out', out)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout), out
+
+
+@pytest.fixture(scope='module')
+def offline():
+    return run_offline(Scenario(BUMP, SHORT), 'lqr')[1]
+
+
+def rosbags_messages(path):
+    """{topic: [(log_ns, message)]} of every message, deserialized by rosbags with the Jazzy
+    type store (not with the definitions in the file)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out = {}
+    with AnyReader([path]) as reader:
+        for conn, log_ns, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((log_ns, store.deserialize_cdr(raw, conn.msgtype)))
+        types = {c.topic: c.msgtype for c in reader.connections}
+    return out, types
+
+
+def test_run_folder_has_recording_report_and_metrics(recorded):
+    info, out = recorded
+    assert (out / 'recording.mcap').exists() and (out / 'report.md').exists()
+    assert (out / 'metrics.json').exists()
+    for png in ('heave', 'body_acc', 'travel', 'forces'):
+        assert (out / f'{png}.png').stat().st_size > 10_000
+        assert f'({png}.png)' in (out / 'report.md').read_text()
+    rec = info['runs']['lqr']['recording']
+    assert rec['states'] == 1501 and rec['missing_states'] == 0 and rec['dropped'] == {}
+
+
+def test_independent_reader_gets_every_message_with_its_values(recorded, offline):
+    messages, types = rosbags_messages(recorded[1] / 'recording.mcap')
+    assert types['/vehicle/state'] == 'sensor_msgs/msg/JointState'
+    assert types['/vehicle/odom'] == 'nav_msgs/msg/Odometry'
+    assert types['/clock'] == 'rosgraph_msgs/msg/Clock'
+    states = messages['/vehicle/state']
+    assert len(states) == len(offline) == len(messages['/suspension/force_cmd'])
+    for (_, msg), snap in zip(states, offline):
+        assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == snap.stamp_ns
+        assert np.array_equal(msg.position[:7], snap.x[:7])
+        assert np.array_equal(msg.velocity[:7], snap.x[7:])
+        assert np.array_equal(msg.effort[3:7], snap.u)
+    # the command answering state k is the force state k+1 reports as applied
+    efforts = [np.array(m.effort) for _, m in messages['/suspension/force_cmd']]
+    assert all(np.array_equal(e, s.u) for e, s in zip(efforts[:-1], offline[1:]))
+    assert max(np.max(np.abs(e)) for e in efforts) > 100.0
+    assert len(messages['/vehicle/imu']) == 151       # 100 Hz display over 1.5 s
+    assert messages['/vehicle/description'][0][1].data.startswith('plant_node:')
+
+
+def test_file_layout_is_rosbag2s(recorded):
+    with open(recorded[1] / 'recording.mcap', 'rb') as f:
+        reader = make_reader(f)
+        assert reader.get_header().profile == 'ros2'
+        summary = reader.get_summary()
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+    assert {c.compression for c in summary.chunk_indexes} == {'zstd'}
+    schemas = summary.schemas
+    assert len({s.name for s in schemas.values()}) == len(schemas)    # one schema per type
+    channels = {c.topic: c for c in summary.channels.values()}
+    assert len(channels) == len(summary.channels)                     # one channel per topic
+    for topic, ch in channels.items():
+        assert ch.message_encoding == 'cdr'
+        schema = schemas[ch.schema_id]
+        assert schema.encoding == 'ros2msg'
+        assert schema.data.decode() == message_definition(schema.name)
+        assert ch.metadata['topic_type_hash'].startswith('RIHS01_')
+        offers = yaml.safe_load(ch.metadata['offered_qos_profiles'])
+        assert offers and all(o['reliability'] in ('reliable', 'best_effort') for o in offers)
+    state = yaml.safe_load(channels['/vehicle/state'].metadata['offered_qos_profiles'])[0]
+    assert (state['reliability'], state['durability']) == ('reliable', 'volatile')
+    latched = yaml.safe_load(channels['/vehicle/description'].metadata['offered_qos_profiles'])[0]
+    assert latched['durability'] == 'transient_local'
+    bag = yaml.safe_load(metadata['rosbag2']['serialized_metadata'])
+    assert bag['version'] == 9 and bag['storage_identifier'] == 'mcap'
+    counts = {t['topic_metadata']['name']: t['message_count'] for t in bag['topics_with_message_count']}
+    assert counts == {channels[t].topic: n for t, n in
+                      ((c.topic, summary.statistics.channel_message_counts.get(c.id, 0))
+                       for c in summary.channels.values())}
+
+
+def test_times_are_simulation_time_in_lockstep(recorded):
+    messages, _ = rosbags_messages(recorded[1] / 'recording.mcap')
+    log = np.array([t for t, _ in messages['/vehicle/state']])
+    stamps = np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                       for _, m in messages['/vehicle/state']])
+    assert log.min() >= 0 and log.max() <= 1_500_000_000      # the node clock ran on /clock
+    # the recorder's clock is the latest /clock it has heard: near the stamp, ahead when it lags
+    assert np.median(np.abs(stamps - log)) <= 5_000_000
+    with open(recorded[1] / 'recording.mcap', 'rb') as f:
+        publish = [m.publish_time for _, c, m in make_reader(f).iter_messages(topics=['/vehicle/state'])]
+    assert publish == list(stamps)                             # publish time = header stamp
+
+
+def test_analysis_metrics_equal_the_launchers(recorded):
+    info, out = recorded
+    result = chassis_lab('analyze', out / 'recording.mcap', '--json')
+    assert result.returncode == 0, result.stderr
+    analysed = json.loads(result.stdout)
+    [(label, metrics)] = analysed['metrics'].items()
+    assert metrics == info['metrics']['lqr']
+    assert analysed['recordings'][label]['complete']
+
+
+def test_analysis_compares_recordings_with_plots(recorded, tmp_path):
+    out = recorded[1]
+    result = chassis_lab('analyze', out / 'recording.mcap', '--compare', out / 'recording.mcap',
+                         '--plots', tmp_path / 'cmp')
+    assert result.returncode == 0, result.stderr
+    assert 'Δ%' in result.stdout and '+0.0' in result.stdout
+    assert (tmp_path / 'cmp' / 'report.md').exists() and (tmp_path / 'cmp' / 'travel.png').exists()
+
+
+def start_recorder(tmp_path, name, *extra):
+    log = open(tmp_path / f'{name}.log', 'w')
+    proc = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.cli', 'record', '-o',
+                             tmp_path / f'{name}.mcap', '--use-sim-time', *extra], cwd=ROOT,
+                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    log.close()
+    return proc
+
+
+def test_recorder_stopped_or_killed_mid_run(tmp_path, offline):
+    """Two `chassis-lab record` processes on a graph run: SIGTERM closes the file properly;
+    after SIGKILL the file still reads up to its last complete chunk, and analysis says so.
+    (Each takes only what analysis needs: a graph of six processes on two cores is enough load.)"""
+    topics = ['--topics', 'vehicle/state,vehicle/description']
+    term = start_recorder(tmp_path, 'term', *topics)
+    kill = start_recorder(tmp_path, 'kill', *topics, '--set', 'chunk_size=65536',
+                          '--set', 'flush_period=0.2')
+    time.sleep(2.0)
+    run = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.cli', 'run', BUMP, *SETS,
+                            '--set', 'duration=6', '--controller', 'lqr', '--no-record', '--quiet',
+                            '--domain-id', os.environ['ROS_DOMAIN_ID'], '--out', tmp_path / 'run'],
+                           cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while (tmp_path / 'kill.mcap').stat().st_size < 300_000 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        os.killpg(kill.pid, signal.SIGKILL)
+        assert run.wait(timeout=120) == 0, run.stderr.read()
+    finally:
+        for p in (run, kill):
+            if p.poll() is None:
+                p.kill()
+        time.sleep(0.5)
+        os.killpg(term.pid, signal.SIGTERM)
+        assert term.wait(timeout=20) == 0
+    assert 'closed' in (tmp_path / 'term.log').read_text()
+
+    # An outside recorder is not in the plant's start gate: it may miss the first states, but
+    # from its first one on it has every state, to the end of the run.
+    term_run, kill_run = load_run(tmp_path / 'term.mcap'), load_run(tmp_path / 'kill.mcap')
+    term_steps = [s.stamp_ns // 1_000_000 for s in term_run.snapshots]
+    assert term_run.recording.complete and term_steps == list(range(term_steps[0], 6001))
+    assert term_steps[0] < 3000
+    kill_steps = [s.stamp_ns // 1_000_000 for s in kill_run.snapshots]
+    assert kill_steps == list(range(kill_steps[0], kill_steps[0] + len(kill_steps)))
+    assert 100 < len(kill_steps) and kill_steps[-1] < 6000
+    result = chassis_lab('analyze', tmp_path / 'kill.mcap', '--json')
+    assert result.returncode == 0, result.stderr
+    [(_, kill_info)] = json.loads(result.stdout)['recordings'].items()
+    assert not kill_info['complete'] and 'complete chunks' in kill_info['recovery'][0]
+    assert kill_info['states'] == len(kill_steps)
+    text = chassis_lab('analyze', tmp_path / 'kill.mcap').stdout
+    assert 'incomplete' in text and 'recovered' in text
+
+
+def test_controller_rerun_on_recording_answers_as_in_the_run(recorded, tmp_path):
+    """Replay vehicle/state into a fresh suspension_lqr_node: its commands equal the recorded."""
+    from sensor_msgs.msg import JointState
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from chassis_lab.tools.graph import NodeProcesses, isolated_env
+    _, out = recorded
+    recorded_cmds, _ = rosbags_messages(out / 'recording.mcap')
+    want = [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, list(m.effort))
+            for _, m in recorded_cmds['/suspension/force_cmd']]
+    procs = NodeProcesses(tmp_path / 'logs', isolated_env(os.environ['ROS_DOMAIN_ID']))
+    with graph_node('rerun_listener') as (node, executor):
+        got = []
+        node.create_subscription(JointState, 'suspension/force_cmd',
+                                 lambda m: got.append((m.header.stamp.sec * 10**9
+                                                       + m.header.stamp.nanosec, list(m.effort))),
+                                 QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
+        try:
+            procs.start('suspension_lqr_node', [out / 'params.yaml'])
+            assert spin_until(executor, lambda: node.count_publishers('suspension/force_cmd'), 20)
+            replay = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.cli', 'replay',
+                                       out / 'recording.mcap', '--topics', 'vehicle/state',
+                                       '--wait-for', 'vehicle/state', '--quiet'], cwd=ROOT,
+                                      stderr=subprocess.PIPE, text=True)
+            spin_until(executor, lambda: len(got) >= len(want), 60)
+            assert replay.wait(timeout=30) == 0, replay.stderr.read()
+            spin_until(executor, lambda: False, 0.5)
+        finally:
+            procs.stop_all()
+    missing = sorted(set(t for t, _ in want) - set(t for t, _ in got))
+    assert not missing, f'{len(got)} commands for {len(want)} replayed states; none for {missing[:20]}'
+    assert got == want

@@ -1,0 +1,134 @@
+"""Replay of recordings made by rosbag2 itself, seen by a real subscriber: message count and
+content, one warning per type not installed, timing at --rate 1 and 2, topic filter and remap."""
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Log, ParameterEvent
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+
+from conftest import ROOT
+from rosgraph import graph_node, spin_until
+from test_bag import FIXTURES, ONLY_TOPICS
+
+TALKER = FIXTURES / 'talker'
+#: replay timing tolerance: each message within this of its recorded offset / rate
+TIMING_TOLERANCE_S = 0.025
+
+
+def replay(*args):
+    return subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.cli', 'replay', *map(str, args)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def rosbags_contents(path, topic):
+    """(log_ns, message) of a topic as the independent rosbags reader sees the fixture."""
+    from rosbags.highlevel import AnyReader
+    from pathlib import Path
+    with AnyReader([Path(path)]) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        return [(t, reader.deserialize(raw, c.msgtype)) for c, t, raw in reader.messages(conns)]
+
+
+def listen(subscriptions, args, expect, timeout=30):
+    """Start a replay with ``args`` while subscribed; returns ({topic: [(t_rx, msg)]}, stderr).
+
+    The replay waits for our subscriptions (--wait-for): discovery between two new processes
+    can take a few seconds, and a replay of a volatile topic does not wait for late joiners."""
+    got = {topic: [] for topic, _, _ in subscriptions}
+    with graph_node('replay_listener') as (node, executor):
+        for topic, cls, qos in subscriptions:
+            node.create_subscription(cls, topic, lambda m, t=topic: got[t].append(
+                (time.monotonic(), m)), qos)
+        proc = replay(*args, '--wait-for', ','.join(t for t, _, _ in subscriptions))
+        try:
+            spin_until(executor, lambda: sum(len(v) for v in got.values()) >= expect, timeout)
+            spin_until(executor, lambda: False, 0.3)     # anything extra would show up now
+            _, err = proc.communicate(timeout=30)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    assert proc.returncode == 0, err
+    return got, err
+
+
+RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def test_bag_directory_replays_every_message():
+    got, _ = listen([('/topic', String, RELIABLE), ('/rosout', Log, LATCHED)],
+                    [TALKER, '--rate', '4'], expect=20)
+    want_topic = [m.data for _, m in rosbags_contents(TALKER / 'talker.mcap', '/topic')]
+    assert [m.data for _, m in got['/topic']] == want_topic
+    want_log = [(m.name, m.msg, m.stamp.sec) for _, m in rosbags_contents(TALKER / 'talker.mcap', '/rosout')]
+    assert [(m.name, m.msg, m.stamp.sec) for _, m in got['/rosout']] == want_log
+
+
+def test_rosbag2_mcap_replays_and_skips_the_uninstalled_type():
+    got, err = listen([('/parameter_events', ParameterEvent, RELIABLE)], [ONLY_TOPICS], expect=7)
+    want = [(m.node, [p.name for p in m.new_parameters]) for _, m in
+            rosbags_contents(ONLY_TOPICS, '/parameter_events')]
+    ours = [(m.node, [p.name for p in m.new_parameters]) for _, m in got['/parameter_events']
+            if m.node != '/chassis_lab_replay']     # the replaying node announces its own
+    assert ours == want and len(want) == 7
+    warnings = [line for line in err.splitlines() if 'rosbag2_interfaces/msg/WriteSplitEvent' in line]
+    assert len(warnings) == 1 and 'not installed' in warnings[0] and '/events/write_split' in warnings[0]
+
+
+@pytest.mark.parametrize('rate', [1.0, 2.0])
+def test_replay_keeps_recorded_timing(rate):
+    got, _ = listen([('/topic', String, RELIABLE)], [TALKER, '--rate', rate, '--topics', '/topic'],
+                    expect=10)
+    recorded = np.array([t for t, _ in rosbags_contents(TALKER / 'talker.mcap', '/topic')]) * 1e-9
+    arrived = np.array([t for t, _ in got['/topic']])
+    # the replay starts at the first recorded message (of any topic: /rosout is 0.2 ms earlier)
+    error = (arrived - arrived[0]) - (recorded - recorded[0]) / rate
+    assert len(arrived) == 10
+    assert np.max(np.abs(error)) < TIMING_TOLERANCE_S, error
+
+
+def test_topic_filter_remap_and_start_offset():
+    got, _ = listen([('/renamed', String, RELIABLE), ('/topic', String, RELIABLE),
+                     ('/rosout', Log, LATCHED)],
+                    [TALKER, '--rate', '4', '--exclude', 'rosout', '--remap', '/topic:=/renamed',
+                     '--start-offset', '2.4'], expect=5)
+    assert [m.data for _, m in got['/renamed']] == [f'Hello, world! {i}' for i in range(5, 10)]
+    assert got['/topic'] == [] and got['/rosout'] == []
+
+
+def test_clock_from_the_recording():
+    from rosgraph_msgs.msg import Clock
+    got, _ = listen([('/clock', Clock, QoSProfile(depth=100)), ('/topic', String, RELIABLE)],
+                    [TALKER, '--rate', '4', '--clock', '10', '--topics', '/topic'], expect=20)
+    clocks = [m.clock.sec * 10**9 + m.clock.nanosec for _, m in got['/clock']]
+    recorded = [t for t, _ in rosbags_contents(TALKER / 'talker.mcap', '/topic')]
+    assert clocks == recorded           # messages 0.5 s apart: a clock before each of them
+
+
+def test_bad_replay_arguments():
+    proc = replay(TALKER, '--remap', 'nonsense')
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 2 and 'OLD:=NEW' in err
+    proc = replay(ROOT / 'no_such.mcap')
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 1 and 'no such file' in err
+
+
+def test_loop_until_ctrl_c():
+    import signal
+    got = []
+    with graph_node('loop_listener') as (node, executor):
+        node.create_subscription(String, '/topic', got.append, RELIABLE)
+        proc = replay(TALKER, '--loop', '--rate', '8', '--topics', '/topic', '--wait-for', '/topic')
+        try:
+            assert spin_until(executor, lambda: len(got) >= 25, 30)   # 10 per pass
+        finally:
+            proc.send_signal(signal.SIGINT)
+            _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0 and 'stopped (Ctrl-C)' in err, err
+    assert [m.data for m in got[:25]] == [f'Hello, world! {i % 10}' for i in range(25)]
