@@ -11,7 +11,7 @@ from chassis_lab.bag.reader import RecordingError, open_recording
 from chassis_lab.bag.writer import BagWriter, cdr_stamp_ns
 from conftest import ROOT
 
-FIXTURES = ROOT.parent / 'shared' / 'fixtures' / 'rosbag2'
+FIXTURES = ROOT / 'tests' / 'fixtures' / 'rosbag2'   # copies of rosbag2's own test files
 ONLY_TOPICS = FIXTURES / 'only_topics.mcap'
 
 

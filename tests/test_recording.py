@@ -157,23 +157,25 @@ def start_recorder(tmp_path, name, *extra):
     return proc
 
 
-def test_recorder_stopped_or_killed_mid_run(tmp_path, offline):
+def test_recorder_stopped_or_killed_mid_run(tmp_path):
     """Two `chassis-lab record` processes on a graph run: SIGTERM closes the file properly;
     after SIGKILL the file still reads up to its last complete chunk, and analysis says so.
-    (Each takes only what analysis needs: a graph of six processes on two cores is enough load.)"""
+    The plant runs in real time at 250 Hz and each recorder takes only what analysis needs:
+    six processes on two cores, the test is about the recorders, not about load."""
     topics = ['--topics', 'vehicle/state,vehicle/description']
     term = start_recorder(tmp_path, 'term', *topics)
-    kill = start_recorder(tmp_path, 'kill', *topics, '--set', 'chunk_size=65536',
+    kill = start_recorder(tmp_path, 'kill', *topics, '--set', 'chunk_size=16384',
                           '--set', 'flush_period=0.2')
     time.sleep(2.0)
     run = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.cli', 'run', BUMP, *SETS,
-                            '--set', 'duration=6', '--controller', 'lqr', '--no-record', '--quiet',
+                            '--set', 'duration=6', '--set', 'realtime_rate=250', '--mode', 'realtime',
+                            '--controller', 'lqr', '--no-record', '--quiet',
                             '--domain-id', os.environ['ROS_DOMAIN_ID'], '--out', tmp_path / 'run'],
                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 60
-        while (tmp_path / 'kill.mcap').stat().st_size < 300_000 and time.monotonic() < deadline:
-            time.sleep(0.1)
+        while (tmp_path / 'kill.mcap').stat().st_size < 40_000 and time.monotonic() < deadline:
+            time.sleep(0.05)
         os.killpg(kill.pid, signal.SIGKILL)
         assert run.wait(timeout=120) == 0, run.stderr.read()
     finally:
@@ -186,14 +188,14 @@ def test_recorder_stopped_or_killed_mid_run(tmp_path, offline):
     assert 'closed' in (tmp_path / 'term.log').read_text()
 
     # An outside recorder is not in the plant's start gate: it may miss the first states, but
-    # from its first one on it has every state, to the end of the run.
+    # from its first one on it has every state (one per 4 ms), to the end of the run.
     term_run, kill_run = load_run(tmp_path / 'term.mcap'), load_run(tmp_path / 'kill.mcap')
-    term_steps = [s.stamp_ns // 1_000_000 for s in term_run.snapshots]
-    assert term_run.recording.complete and term_steps == list(range(term_steps[0], 6001))
-    assert term_steps[0] < 3000
-    kill_steps = [s.stamp_ns // 1_000_000 for s in kill_run.snapshots]
+    term_steps = [s.stamp_ns // 4_000_000 for s in term_run.snapshots]
+    assert term_run.recording.complete and term_steps == list(range(term_steps[0], 1501))
+    assert term_steps[0] < 750
+    kill_steps = [s.stamp_ns // 4_000_000 for s in kill_run.snapshots]
     assert kill_steps == list(range(kill_steps[0], kill_steps[0] + len(kill_steps)))
-    assert 100 < len(kill_steps) and kill_steps[-1] < 6000
+    assert 50 < len(kill_steps) and kill_steps[-1] < 1500
     result = chassis_lab('analyze', tmp_path / 'kill.mcap', '--json')
     assert result.returncode == 0, result.stderr
     [(_, kill_info)] = json.loads(result.stdout)['recordings'].items()

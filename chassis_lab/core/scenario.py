@@ -38,8 +38,10 @@ PLANT_PARAMS = (
           'or holds (realtime); empty: passive plant'),
     Param('min_state_subscribers', 0, 'lockstep starts once this many subscribers see vehicle/state',
           '', 0, 100),
-    Param('min_subscribers', 0, 'and every other topic it publishes has this many (a recorder)', '',
-          0, 100),
+    Param('state_subscribers', '', 'comma-separated node names that must subscribe to vehicle/state '
+          'before the start'),
+    Param('recorders', '', 'comma-separated node names that must subscribe to every topic this '
+          'node publishes before the start'),
     Param('startup_timeout', 30.0, 'give up when the graph is not complete after this long', 's',
           0.0, 3600.0, lo_open=True),
     Param('lockstep_timeout', 10.0, 'end the run when a required command is this late', 's', 0.0,

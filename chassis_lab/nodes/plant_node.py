@@ -85,13 +85,9 @@ class PlantNode(Node):
     # --- start-up ---------------------------------------------------------------------------
 
     def try_start(self):
-        """Start once every required command has a publisher and enough subscribers see the state
-        (and every other topic, when a recorder must not miss the first messages)."""
-        missing = [t for t in self.topics if self.count_publishers(t) == 0]
-        subscribers = self.count_subscribers('vehicle/state')
-        unheard = [p.topic_name for p in self.own_pubs
-                   if p.get_subscription_count() < self.values['min_subscribers']]
-        if not missing and not unheard and subscribers >= self.values['min_state_subscribers']:
+        """Start once the graph is complete (:meth:`incomplete` says what is missing)."""
+        missing = self.incomplete()
+        if not missing:
             self.startup_timer.cancel()
             self.run_started = time.monotonic()
             self.publish_step()
@@ -102,10 +98,28 @@ class PlantNode(Node):
             else:
                 self.create_timer(0.001, self.free_run)
         elif time.monotonic() - self.started > self.values['startup_timeout']:
-            self.fail(f'graph incomplete after {self.values["startup_timeout"]} s: no publisher on '
-                      f'{", ".join(missing) or "-"}; {subscribers} of '
-                      f'{self.values["min_state_subscribers"]} vehicle/state subscribers; fewer '
-                      f'than {self.values["min_subscribers"]} on {", ".join(unheard) or "-"}')
+            self.fail(f'graph incomplete after {self.values["startup_timeout"]} s: '
+                      + '; '.join(missing))
+
+    def incomplete(self):
+        """What the start still waits for: a publisher on every required command topic, enough
+        vehicle/state subscribers, the named nodes among them, and each named recorder on every
+        topic this node publishes (so that it misses no first message)."""
+        v, out = self.values, []
+        out += [f'no publisher on {t}' for t in self.topics if self.count_publishers(t) == 0]
+        count = self.count_subscribers('vehicle/state')
+        if count < v['min_state_subscribers']:
+            out.append(f'{count} of {v["min_state_subscribers"]} vehicle/state subscribers')
+        listeners = {}
+        for topic in [p.topic_name for p in self.own_pubs]:
+            listeners[topic] = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
+        out += [f'{n} does not subscribe to vehicle/state' for n in _names(v['state_subscribers'])
+                if n not in listeners[self.state_pub.topic_name]]
+        for recorder in _names(v['recorders']):
+            unheard = [t for t, nodes in listeners.items() if recorder not in nodes]
+            if unheard:
+                out.append(f'{recorder} does not subscribe to {", ".join(unheard)}')
+        return out
 
     # --- publishing -------------------------------------------------------------------------
 
@@ -245,6 +259,10 @@ class PlantNode(Node):
     def fail(self, reason):
         self.get_logger().error(reason)
         self.finish(1, mu.LEVEL_ERROR, reason)
+
+
+def _names(text):
+    return [n.strip() for n in text.split(',') if n.strip()]
 
 
 def main(args=None):

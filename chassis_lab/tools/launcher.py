@@ -1,8 +1,8 @@
 """chassis-lab run: the scenario through the real node graph, one process per node, recorded.
 
 Start order: recorder (it must hear everything), controller, plant; the plant waits until the
-controller publishes, the observer, controller and recorder hear vehicle/state and the recorder
-hears every other plant topic. After the run the recorder is given time to take the last states,
+controller publishes, the controller and the observer subscribe to vehicle/state and the
+recorder to every plant topic. After the run the recorder is given time to take the last states,
 then every node is stopped with SIGINT and the recording is read back for the report.
 """
 from datetime import datetime
@@ -20,6 +20,8 @@ from ..core.ride import ride_model
 from ..core.scenario import PLANT_NODE, substeps
 from ..core.simulate import trajectory
 from .graph import NodeProcesses, isolated_env, pick_domain_id
+
+OBSERVER_NODE = 'chassis_lab_observer'
 
 class RunError(RuntimeError):
     """A graph run that did not complete; the message says which node and why."""
@@ -49,14 +51,15 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
     env = isolated_env(domain)
     os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')})
 
+    # Named, not counted: someone else's subscriber (a second recorder) must not start the run.
     plant_values = dict(scenario.plant, required_commands=spec.topic,
-                        min_state_subscribers=2)   # the controller and our observer
+                        state_subscribers=f'{spec.node},{OBSERVER_NODE}')
     if mode:
         plant_values['mode'] = mode
     node_values = {}
     recording = out / 'recording.mcap'
     if record:
-        plant_values.update(min_state_subscribers=3, min_subscribers=1)
+        plant_values['recorders'] = RECORDER_NODE
         # Lockstep: log times on the simulation clock the plant publishes.
         node_values[RECORDER_NODE] = {'output': str(recording.resolve()),
                                       'use_sim_time': plant_values['mode'] == 'lockstep'}
@@ -77,7 +80,7 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     context = rclpy.Context()   # our own, so a caller's rclpy is left alone
     rclpy.init(context=context)
-    observer = StateObserver(context=context)
+    observer = StateObserver(OBSERVER_NODE, context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(observer)
     try:
