@@ -2,9 +2,8 @@
 times it writes, and its per-topic counts (received, written, lost in transport)."""
 from dataclasses import dataclass
 from datetime import datetime
-import re
 
-from ..core.params import Param, ParameterError
+from ..core.params import Param
 from .writer import BagWriter, cdr_stamp_ns, leading_stamp
 
 RECORDER_NODE = 'recorder_node'
@@ -28,27 +27,6 @@ RECORDER_PARAMS = (
 
 def default_output():
     return datetime.now().strftime('chassis_lab_%Y%m%d-%H%M%S.mcap')
-
-
-class TopicFilter:
-    """The topics a recorder takes: a list (empty: all) minus an exclude pattern."""
-
-    def __init__(self, topics='', exclude=''):
-        self.topics = {_absolute(t) for t in topics.split(',') if t.strip()}
-        try:
-            self.exclude = re.compile(exclude) if exclude else None
-        except re.error as e:
-            raise ParameterError(f'exclude: {exclude!r} is not a regular expression ({e})') from None
-
-    def wants(self, topic):
-        if self.topics and topic not in self.topics:
-            return False
-        return not (self.exclude and self.exclude.search(topic))
-
-
-def _absolute(topic):
-    topic = topic.strip()
-    return topic if topic.startswith('/') else '/' + topic
 
 
 COUNTS_RECORD = 'chassis_lab.recorder'

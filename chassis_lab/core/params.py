@@ -89,6 +89,11 @@ def flatten(tree, prefix=''):
     return out
 
 
+def comma_list(text):
+    """['a', 'b'] of 'a, b,' (a list-valued string parameter or option)."""
+    return [item.strip() for item in text.split(',') if item.strip()]
+
+
 def describe(schema):
     """One line per parameter: name, default, accepted range and description (for --help)."""
     return '\n'.join(f'  {p.name:28s} {p.default!r:>12}  {p.accepted()}: {p.doc}' for p in schema)

@@ -1,7 +1,7 @@
 """The plant's parameters (one schema for plant_node and the offline runner) and how a validated
 set of them becomes a road and a plant."""
 from .controllers import FORCE_LIMIT_PARAM, SUSPENSION_TOPIC, VEHICLE_PARAM
-from .params import Param, ParameterError
+from .params import Param, ParameterError, comma_list
 from .plant import RidePlant
 from .ride import ride_model
 from . import road as roads
@@ -61,7 +61,7 @@ COMMAND_TOPICS = (SUSPENSION_TOPIC,)
 
 def required_commands(values):
     """The validated list of command topics the plant waits for."""
-    topics = [t.strip() for t in values['required_commands'].split(',') if t.strip()]
+    topics = comma_list(values['required_commands'])
     for topic in topics:
         if topic not in COMMAND_TOPICS:
             raise ParameterError(f"{PLANT_NODE}: parameter 'required_commands' names {topic!r}; "

@@ -19,7 +19,7 @@ from std_msgs.msg import String
 
 from .. import msgs_util as mu
 from ..config import load_vehicle
-from ..core.params import ParameterError
+from ..core.params import ParameterError, comma_list
 from ..core.plant import DivergenceError
 from ..core.lockstep import LockstepGate
 from ..core.scenario import PLANT_NODE, PLANT_PARAMS, build_plant, required_commands, substeps
@@ -113,9 +113,9 @@ class PlantNode(Node):
         listeners = {}
         for topic in [p.topic_name for p in self.own_pubs]:
             listeners[topic] = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
-        out += [f'{n} does not subscribe to vehicle/state' for n in _names(v['state_subscribers'])
+        out += [f'{n} does not subscribe to vehicle/state' for n in comma_list(v['state_subscribers'])
                 if n not in listeners[self.state_pub.topic_name]]
-        for recorder in _names(v['recorders']):
+        for recorder in comma_list(v['recorders']):
             unheard = [t for t, nodes in listeners.items() if recorder not in nodes]
             if unheard:
                 out.append(f'{recorder} does not subscribe to {", ".join(unheard)}')
@@ -259,10 +259,6 @@ class PlantNode(Node):
     def fail(self, reason):
         self.get_logger().error(reason)
         self.finish(1, mu.LEVEL_ERROR, reason)
-
-
-def _names(text):
-    return [n.strip() for n in text.split(',') if n.strip()]
 
 
 def main(args=None):

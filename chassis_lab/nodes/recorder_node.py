@@ -11,9 +11,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from .. import msgs_util as mu
 from ..bag.qos import from_rclpy, request_for
-from ..bag.recorder import (RECORDER_NODE, RECORDER_PARAMS, RecordingSession, TopicFilter,
-                            default_output)
-from ..core.params import ParameterError
+from ..bag.recorder import RECORDER_NODE, RECORDER_PARAMS, RecordingSession, default_output
+from ..bag.topics import TopicFilter
+from ..core.params import ParameterError, comma_list
 from .ros_params import declare_and_validate
 from .runtime import spin_until_shutdown, start_node
 
@@ -23,7 +23,7 @@ class RecorderNode(Node):
     def __init__(self):
         super().__init__(RECORDER_NODE)
         self.values = v = declare_and_validate(self, RECORDER_PARAMS)
-        self.filter = TopicFilter(v['topics'], v['exclude'])
+        self.filter = TopicFilter(comma_list(v['topics']), v['exclude'])
         self.session = RecordingSession(v['output'] or default_output(), v['chunk_size'],
                                         v['compression'])
         self.skipped = set()

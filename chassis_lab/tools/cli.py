@@ -6,7 +6,7 @@ import sys
 from ..config import Scenario
 from ..bag.reader import RecordingError
 from ..bag.recorder import RECORDER_PARAMS
-from ..core.params import ParameterError, describe
+from ..core.params import ParameterError, comma_list, describe
 from ..core.scenario import PLANT_PARAMS
 from ..core.statefbk import DesignError
 from .report import metric_descriptions, metrics_table
@@ -20,13 +20,17 @@ ride metrics:
 """
 
 
+def _set_arg(p, help):
+    p.add_argument('--set', dest='overrides', action='append', default=[], metavar='NAME=VALUE',
+                   help=help)
+
+
 def _scenario_args(p):
     p.add_argument('scenario', help='scenario file (a ROS 2 parameter file), e.g. '
                    'config/scenarios/bump_80kmh.yaml')
     p.add_argument('--controller', default=None,
                    help="suspension controller (default: the scenario's, else passive)")
-    p.add_argument('--set', dest='overrides', action='append', default=[], metavar='NAME=VALUE',
-                   help="override a plant parameter (e.g. duration=3) or NODE:NAME=VALUE; repeatable")
+    _set_arg(p, "override a plant parameter (e.g. duration=3) or NODE:NAME=VALUE; repeatable")
     p.add_argument('--compare', default=None, metavar='A,B,...',
                    help='run several controllers (e.g. passive,skyhook,lqr) and print one table '
                    'with the change against the first')
@@ -76,8 +80,7 @@ def build_parser():
     lqr.add_argument('config', nargs='?', default=None,
                      help='a scenario or parameter file with a suspension_lqr_node section '
                      '(default: the thesis vehicle and weights)')
-    lqr.add_argument('--set', dest='overrides', action='append', default=[], metavar='NAME=VALUE',
-                     help='override a suspension_lqr_node parameter, e.g. lqr.w_q2=0.3')
+    _set_arg(lqr, 'override a suspension_lqr_node parameter, e.g. lqr.w_q2=0.3')
     lqr.add_argument('--json', action='store_true', help='print the design as JSON')
 
     rec = sub.add_parser('record', formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -93,8 +96,7 @@ def build_parser():
     _topic_args(rec)
     rec.add_argument('--use-sim-time', action='store_true',
                      help='log times on the clock topic (as chassis-lab run does in lockstep)')
-    rec.add_argument('--set', dest='overrides', action='append', default=[], metavar='NAME=VALUE',
-                     help='any other recorder_node parameter, e.g. chunk_size=65536')
+    _set_arg(rec, 'any other recorder_node parameter, e.g. chunk_size=65536')
 
     rep = sub.add_parser('replay', help='publish a recording back onto its topics',
                          description='Publish the messages of a recording (ours, a rosbag2 .mcap '
@@ -149,7 +151,7 @@ def _window(args):
 
 def _controllers(args, scenario):
     if args.compare:
-        return [c.strip() for c in args.compare.split(',') if c.strip()]
+        return comma_list(args.compare)
     return [args.controller or scenario.launch.get('controller', 'passive')]
 
 
@@ -242,12 +244,11 @@ def cmd_replay(args):
     from ..bag.reader import open_recording
     from .replay import ReplayOptions, parse_remaps, play
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    split = lambda text: [t.strip() for t in text.split(',') if t.strip()]   # noqa: E731
     try:
-        options = ReplayOptions(rate=args.rate, loop=args.loop, topics=split(args.topics),
+        options = ReplayOptions(rate=args.rate, loop=args.loop, topics=comma_list(args.topics),
                                 exclude=args.exclude, remap=parse_remaps(args.remap),
                                 start_offset=args.start_offset, clock=args.clock, delay=args.delay,
-                                wait_for=split(args.wait_for), progress=not args.quiet)
+                                wait_for=comma_list(args.wait_for), progress=not args.quiet)
     except ValueError as e:
         raise ParameterError(str(e)) from None
     if options.rate <= 0:

@@ -5,12 +5,12 @@ divided by ``rate``. Publishers offer the QoS the recorded publishers offered wh
 Topics whose type is not installed here are skipped with one warning each.
 """
 from dataclasses import dataclass, field
-import re
 import sys
 import time
 
 from .. import msgs_util as mu
 from ..bag.qos import offer_for
+from ..bag.topics import TopicFilter, absolute_topic
 
 CLOCK_TOPIC = '/clock'
 
@@ -36,21 +36,16 @@ def parse_remaps(items):
         if ':=' not in item:
             raise ValueError(f'--remap {item!r}: expected OLD:=NEW')
         old, new = item.split(':=', 1)
-        out[_absolute(old)] = _absolute(new)
+        out[absolute_topic(old)] = absolute_topic(new)
     return out
-
-
-def _absolute(topic):
-    return topic if topic.startswith('/') else '/' + topic
 
 
 def select_topics(recording, options, warn=print):
     """{recorded topic: (published name, message class)} to play; warns once per skipped type."""
-    wanted = {_absolute(t) for t in options.topics}
-    exclude = re.compile(options.exclude) if options.exclude else None
+    selection = TopicFilter(options.topics, options.exclude)
     chosen = {}
     for name, topic in sorted(recording.topics.items()):
-        if (wanted and name not in wanted) or (exclude and exclude.search(name)):
+        if not selection.wants(name):
             continue
         if options.clock and name == CLOCK_TOPIC:
             warn(f'warning: not replaying the recorded {CLOCK_TOPIC}: --clock publishes it')
@@ -62,7 +57,7 @@ def select_topics(recording, options, warn=print):
                  f'({topic.count} messages)')
             continue
         chosen[name] = (options.remap.get(name, name), cls)
-    missing = wanted - set(recording.topics)
+    missing = selection.topics - set(recording.topics)
     if missing:
         warn(f'warning: not in the recording: {", ".join(sorted(missing))}')
     return chosen
@@ -108,7 +103,7 @@ def play(recording, options, context=None):
 def _wait_for_subscribers(node, pubs, chosen, options):
     """Give subscribers ``delay`` s to connect, or until every ``wait_for`` topic has one."""
     by_output = {out: pubs[name] for name, (out, _) in chosen.items()}
-    waits = [by_output[_absolute(t)] for t in options.wait_for if _absolute(t) in by_output]
+    waits = [by_output[t] for t in map(absolute_topic, options.wait_for) if t in by_output]
     deadline = time.monotonic() + (30.0 if waits else options.delay)
     while time.monotonic() < deadline:
         if waits and all(p.get_subscription_count() > 0 for p in waits):
