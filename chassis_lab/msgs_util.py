@@ -106,6 +106,16 @@ def decode_state(msg):
                     distance=float(pos[_X]), speed=float(vel[_X]))
 
 
+def decode_states(msgs):
+    """Snapshots of vehicle/state messages in time order, each stamp once (the plant re-sends a
+    state it waits on, and a re-sent state is the same state)."""
+    by_stamp = {}
+    for msg in msgs:
+        snap = decode_state(msg)
+        by_stamp[snap.stamp_ns] = snap
+    return [by_stamp[k] for k in sorted(by_stamp)]
+
+
 # --- vehicle/description ----------------------------------------------------------------------
 
 def description_msg(plant_values, vehicle):

@@ -6,6 +6,7 @@ recording equal the ones the launcher printed for that run. The vehicle comes fr
 vehicle/description (or is named with ``vehicle``).
 """
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 from .. import msgs_util as mu
@@ -30,8 +31,9 @@ class RecordedRun:
     plant: dict            #: plant_node parameters (empty if not recorded)
     snapshots: list
 
-    @property
+    @cached_property
     def metrics(self):
+        """The ride metrics of the recorded states (computed once)."""
         return ride_metrics(self.model, trajectory(self.snapshots))
 
 
@@ -58,12 +60,8 @@ def load_run(path, vehicle=None, label=None):
     else:
         raise RecordingError(f'{path}: no {DESCRIPTION_TOPIC} recorded; name the vehicle '
                              '(--vehicle thesis)')
-    snaps = {}
-    for _, msg in rec.decoded(STATE_TOPIC):
-        snap = mu.decode_state(msg)
-        snaps[snap.stamp_ns] = snap     # a re-sent state is kept once
     return RecordedRun(label or label_of(path), rec, ride_model(params), plant,
-                       [snaps[k] for k in sorted(snaps)])
+                       mu.decode_states(msg for _, msg in rec.decoded(STATE_TOPIC)))
 
 
 def recording_summary(run):

@@ -44,12 +44,13 @@ def graph_run(duration, mode, rate=None, record=False):
             from .analysis import load_run
             path = Path(info['recording']['path'])
             start = time.perf_counter()
-            run = load_run(path)
-            metrics = run.metrics    # decoding and metrics, as chassis-lab analyze does them
+            recorded = load_run(path)
+            metrics = recorded.metrics    # decoding and metrics, as chassis-lab analyze does them
             read_s = time.perf_counter() - start
+            messages = len(recorded.recording.messages)
             recording = {'bytes_per_sim_s': path.stat().st_size / duration,
-                         'messages': len(run.recording.messages), 'analysis_s': read_s,
-                         'analysis_messages_per_s': len(run.recording.messages) / read_s,
+                         'messages': messages, 'analysis_s': read_s,
+                         'analysis_messages_per_s': messages / read_s,
                          'heave_acc_rms': metrics['heave_acc_rms'],
                          'missing_states': info['recording']['missing_states'],
                          'dropped': info['recording']['dropped']}

@@ -105,7 +105,7 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
             if now >= next_check:            # bookkeeping twice a second, not per message
                 next_check = now + 0.5
                 ticker.show(observer.received, published, now - started)
-                _check_others(procs)
+                _check_exits(procs, 'during the run')
                 cpu.update({k: v for k, v in procs.cpu().items() if v is not None})
         drain_until = time.monotonic() + 3.0
         while observer.received < published and time.monotonic() < drain_until:
@@ -121,8 +121,7 @@ def run_graph(scenario, controller='passive', mode=None, domain_id=None, out_dir
         if record:   # let the recorder take the last states before it is stopped
             _spin_until(executor, procs,
                         lambda: observer.recorder_received('/vehicle/state') >= observer.received,
-                        'the recorder to receive every state', timeout=5.0, fail=False,
-                        ended_ok=(PLANT_NODE,))
+                        'the recorder to receive every state', timeout=5.0, fail=False)
     finally:
         procs.stop_all()
         # Destroy the observer explicitly: a shut-down context keeps its DDS reader alive, and a
@@ -163,9 +162,9 @@ def _report_recording(path, label, states):
             'states': len(run.snapshots), 'missing_states': missing, 'dropped': dropped}
 
 
-def _spin_until(executor, procs, condition, what, timeout=15.0, fail=True, ended_ok=()):
-    """Spin the observer until ``condition()``; a node that exits meanwhile (other than those
-    in ``ended_ok``) ends the run."""
+def _spin_until(executor, procs, condition, what, timeout=15.0, fail=True):
+    """Spin the observer until ``condition()``; a node other than the plant that exits meanwhile
+    ends the run."""
     deadline = time.monotonic() + timeout
     while not condition():
         if time.monotonic() > deadline:
@@ -174,21 +173,19 @@ def _spin_until(executor, procs, condition, what, timeout=15.0, fail=True, ended
             print(f'warning: gave up waiting {timeout:g} s for {what}', file=sys.stderr)
             return
         executor.spin_once(timeout_sec=0.05)
-        for name, code in procs.exited().items():
-            if name not in ended_ok:
-                raise RunError(f'{name} exited with code {code} while waiting for {what}:\n'
-                               + procs.log_tail(name))
+        _check_exits(procs, f'while waiting for {what}')
 
 
 def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def _check_others(procs):
-    """A controller that dies mid-run ends the run with its log."""
+def _check_exits(procs, when):
+    """A node other than the plant (whose exit is the end of the run) that exits ends the run
+    with its log."""
     for name, code in procs.exited().items():
         if name != PLANT_NODE:
-            raise RunError(f'{name} exited with code {code} during the run:\n' + procs.log_tail(name))
+            raise RunError(f'{name} exited with code {code} {when}:\n' + procs.log_tail(name))
 
 
 class _Progress:

@@ -17,7 +17,7 @@ from ..bag.recorder import RECORDER_NODE
 class StateObserver(Node):
     """Keeps every vehicle/state message; :meth:`ordered` gives one snapshot per stamp."""
 
-    def __init__(self, name='chassis_lab_observer', context=None):
+    def __init__(self, name, context=None):
         super().__init__(name, context=context)
         self.raw = []
         # Deep enough for 5 s of states at 1 kHz (Fast DDS keeps about 5000 per reader anyway).
@@ -41,11 +41,7 @@ class StateObserver(Node):
 
     def ordered(self):
         """The snapshots in time order, each stamp once (a re-sent state is kept once)."""
-        snaps = {}
-        for data in self.raw:
-            snap = mu.decode_state(deserialize_message(data, JointState))
-            snaps[snap.stamp_ns] = snap
-        return [snaps[k] for k in sorted(snaps)]
+        return mu.decode_states(deserialize_message(data, JointState) for data in self.raw)
 
     @property
     def received(self):
