@@ -53,10 +53,18 @@ def node_processes(tmp_path, sections):
         procs.stop_all()
 
 
+CLI = [sys.executable, '-m', 'chassis_lab.tools.cli']
+
+
 def chassis_lab(*args, timeout=300, **kwargs):
     """Run the chassis-lab command line as a process; CompletedProcess with text output."""
-    return subprocess.run([sys.executable, '-m', 'chassis_lab.tools.cli', *map(str, args)],
-                          capture_output=True, text=True, timeout=timeout, cwd=ROOT, **kwargs)
+    return subprocess.run([*CLI, *map(str, args)], capture_output=True, text=True, timeout=timeout,
+                          cwd=ROOT, **kwargs)
+
+
+def chassis_lab_process(*args, **kwargs):
+    """Start the chassis-lab command line as a process (Popen, text mode) and return it."""
+    return subprocess.Popen([*CLI, *map(str, args)], cwd=ROOT, text=True, **kwargs)
 
 
 def processes_mentioning(text):

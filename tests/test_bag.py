@@ -1,5 +1,7 @@
 """The recording format without a graph: definitions and QoS strings against rosbag2's own files,
 writer → reader round trips (also through the independent rosbags reader), crash recovery."""
+from pathlib import Path
+
 from mcap.reader import make_reader
 import numpy as np
 import pytest
@@ -150,6 +152,20 @@ def test_independent_reader_reads_ours(tmp_path):
         got = [reader.deserialize(raw, conn.msgtype) for _, _, raw in reader.messages([conn])]
     assert [list(m.effort) for m in got] == [[k, -k, 0.5 * k, 1e3] for k in range(50)]
     assert [m.header.stamp.nanosec for m in got] == [1_000_000 * k + 7 for k in range(50)]
+
+
+def rosbags_messages(path):
+    """({topic: [(log_ns, message)]}, {topic: type}) of every message, read by rosbags and
+    deserialized with its Jazzy type store (not with the definitions in the file)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out = {}
+    with AnyReader([Path(path)]) as reader:
+        for conn, log_ns, raw in reader.messages():
+            out.setdefault(conn.topic, []).append((log_ns, store.deserialize_cdr(raw, conn.msgtype)))
+        types = {c.topic: c.msgtype for c in reader.connections}
+    return out, types
 
 
 def test_killed_writer_reads_to_last_complete_chunk(tmp_path):

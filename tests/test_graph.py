@@ -3,7 +3,6 @@ comparison tables, clean shutdown (also on Ctrl-C), bad parameters, a plant rest
 import json
 import signal
 import subprocess
-import sys
 import time
 
 import numpy as np
@@ -12,8 +11,8 @@ import pytest
 from chassis_lab.config import Scenario
 from chassis_lab.tools.graph import pick_domain_id
 from chassis_lab.tools.offline import run_offline
-from conftest import ROOT, SCENARIOS
-from rosgraph import chassis_lab, node_processes, processes_mentioning
+from conftest import SCENARIOS
+from rosgraph import chassis_lab, chassis_lab_process, node_processes, processes_mentioning
 
 BUMP = SCENARIOS / 'bump_80kmh.yaml'
 SHORT = ['--set', 'duration=2.5', '--set', 'road.bump.start=20.0']   # bump at t = 0.9 s
@@ -87,10 +86,9 @@ def test_compare_prints_one_table_with_changes(tmp_path):
 
 def test_ctrl_c_stops_every_node(tmp_path):
     out = tmp_path / 'interrupted'
-    proc = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.cli', 'run', str(BUMP),
-                             '--controller', 'lqr', '--quiet', '--domain-id', domain(),
-                             '--out', str(out)], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = chassis_lab_process('run', BUMP, '--controller', 'lqr', '--quiet', '--domain-id',
+                               domain(), '--out', out, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE)
     deadline = time.monotonic() + 60
     while len(processes_mentioning(str(out / 'params.yaml'))) < 2 and time.monotonic() < deadline:
         time.sleep(0.2)

@@ -5,7 +5,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 
 from mcap.reader import make_reader
@@ -17,8 +16,9 @@ from chassis_lab.bag.msgdefs import message_definition
 from chassis_lab.config import Scenario
 from chassis_lab.tools.analysis import load_run
 from chassis_lab.tools.offline import run_offline
-from conftest import ROOT, SCENARIOS
-from rosgraph import chassis_lab, graph_node, spin_until
+from conftest import SCENARIOS
+from rosgraph import chassis_lab, chassis_lab_process, graph_node, spin_until
+from test_bag import rosbags_messages
 
 BUMP = SCENARIOS / 'bump_80kmh.yaml'
 SHORT = ['duration=1.5', 'road.bump.start=10.0']   # bump at t = 0.45 s
@@ -38,20 +38,6 @@ def recorded(tmp_path_factory):
 @pytest.fixture(scope='module')
 def offline():
     return run_offline(Scenario(BUMP, SHORT), 'lqr')[1]
-
-
-def rosbags_messages(path):
-    """{topic: [(log_ns, message)]} of every message, deserialized by rosbags with the Jazzy
-    type store (not with the definitions in the file)."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-    store = get_typestore(Stores.ROS2_JAZZY)
-    out = {}
-    with AnyReader([path]) as reader:
-        for conn, log_ns, raw in reader.messages():
-            out.setdefault(conn.topic, []).append((log_ns, store.deserialize_cdr(raw, conn.msgtype)))
-        types = {c.topic: c.msgtype for c in reader.connections}
-    return out, types
 
 
 def test_run_folder_has_recording_report_and_metrics(recorded):
@@ -152,9 +138,8 @@ def test_analysis_compares_recordings_with_plots(recorded, tmp_path):
 
 def start_recorder(tmp_path, name, *extra):
     log = open(tmp_path / f'{name}.log', 'w')
-    proc = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.cli', 'record', '-o',
-                             tmp_path / f'{name}.mcap', '--use-sim-time', *extra], cwd=ROOT,
-                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = chassis_lab_process('record', '-o', tmp_path / f'{name}.mcap', '--use-sim-time', *extra,
+                               stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     log.close()
     return proc
 
@@ -169,11 +154,10 @@ def test_recorder_stopped_or_killed_mid_run(tmp_path):
     kill = start_recorder(tmp_path, 'kill', *topics, '--set', 'chunk_size=16384',
                           '--set', 'flush_period=0.2')
     time.sleep(2.0)
-    run = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.cli', 'run', BUMP, *SETS,
-                            '--set', 'duration=6', '--set', 'realtime_rate=250', '--mode', 'realtime',
-                            '--controller', 'lqr', '--no-record', '--quiet',
-                            '--domain-id', os.environ['ROS_DOMAIN_ID'], '--out', tmp_path / 'run'],
-                           cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    run = chassis_lab_process('run', BUMP, *SETS, '--set', 'duration=6', '--set', 'realtime_rate=250',
+                              '--mode', 'realtime', '--controller', 'lqr', '--no-record', '--quiet',
+                              '--domain-id', os.environ['ROS_DOMAIN_ID'], '--out', tmp_path / 'run',
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60
         while (tmp_path / 'kill.mcap').stat().st_size < 40_000 and time.monotonic() < deadline:
@@ -226,10 +210,9 @@ def test_controller_rerun_on_recording_answers_as_in_the_run(recorded, tmp_path)
         try:
             procs.start('suspension_lqr_node', [out / 'params.yaml'])
             assert spin_until(executor, lambda: node.count_publishers('suspension/force_cmd'), 20)
-            replay = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.cli', 'replay',
-                                       out / 'recording.mcap', '--topics', 'vehicle/state',
-                                       '--wait-for', 'vehicle/state', '--quiet'], cwd=ROOT,
-                                      stderr=subprocess.PIPE, text=True)
+            replay = chassis_lab_process('replay', out / 'recording.mcap', '--topics', 'vehicle/state',
+                                         '--wait-for', 'vehicle/state', '--quiet',
+                                         stderr=subprocess.PIPE)
             spin_until(executor, lambda: len(got) >= len(want), 60)
             assert replay.wait(timeout=30) == 0, replay.stderr.read()
             spin_until(executor, lambda: False, 0.5)

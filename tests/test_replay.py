@@ -1,7 +1,6 @@
 """Replay of recordings made by rosbag2 itself, seen by a real subscriber: message count and
 content, one warning per type not installed, timing at --rate 1 and 2, topic filter and remap."""
 import subprocess
-import sys
 import time
 
 import numpy as np
@@ -11,8 +10,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 from conftest import ROOT
-from rosgraph import graph_node, spin_until
-from test_bag import FIXTURES, ONLY_TOPICS
+from rosgraph import chassis_lab_process, graph_node, spin_until
+from test_bag import FIXTURES, ONLY_TOPICS, rosbags_messages
 
 TALKER = FIXTURES / 'talker'
 #: replay timing tolerance: each message within this of its recorded offset / rate
@@ -20,17 +19,12 @@ TIMING_TOLERANCE_S = 0.025
 
 
 def replay(*args):
-    return subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.cli', 'replay', *map(str, args)],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return chassis_lab_process('replay', *args, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
 
 def rosbags_contents(path, topic):
     """(log_ns, message) of a topic as the independent rosbags reader sees the fixture."""
-    from rosbags.highlevel import AnyReader
-    from pathlib import Path
-    with AnyReader([Path(path)]) as reader:
-        conns = [c for c in reader.connections if c.topic == topic]
-        return [(t, reader.deserialize(raw, c.msgtype)) for c, t, raw in reader.messages(conns)]
+    return rosbags_messages(path)[0].get(topic, [])
 
 
 def listen(subscriptions, args, expect, timeout=30):
