@@ -9,6 +9,7 @@ from .. import msgs_util as mu
 from ..config import load_vehicle
 from ..core.timing import SimTimeSchedule
 from .ros_params import declare_and_validate
+from .runtime import decoded
 
 COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 # Deep enough that a replayed recording (open loop, 1 kHz) survives a second of this node being
@@ -36,12 +37,9 @@ class ControllerNode(Node):
                                f"{values[limit]:g}")
 
     def on_state(self, msg):
-        try:
-            snap = mu.decode_state(msg)
-        except mu.MessageError as e:
-            self.get_logger().warn(f'ignored vehicle/state: {e}', throttle_duration_sec=1.0)
-            return
-        self.answer(snap)
+        snap = decoded(self, mu.decode_state, msg, 'vehicle/state')
+        if snap is not None:
+            self.answer(snap)
 
     def answer(self, snap, **inputs):
         """Publish the law's command for a state (the same again for a re-sent state: a law may

@@ -16,7 +16,7 @@ from ..core.fdd import build_fdd, wheel_statuses
 from ..core.params import ParameterError
 from ..core.timing import SimTimeSchedule
 from .ros_params import declare_and_validate
-from .runtime import spin_until_shutdown, start_node
+from .runtime import decoded, spin_until_shutdown, start_node
 
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: real time (``command_wait`` false): states waiting for a command beyond which the FDD goes on
@@ -45,10 +45,8 @@ class FddNode(Node):
                                f"{values['fdd.persistence']:g} s")
 
     def on_state(self, msg):
-        try:
-            snap = mu.decode_state(msg)
-        except mu.MessageError as e:
-            self.get_logger().warn(f'ignored vehicle/state: {e}', throttle_duration_sec=1.0)
+        snap = decoded(self, mu.decode_state, msg, 'vehicle/state')
+        if snap is None:
             return
         if snap.stamp_ns == self.answered[0]:
             self.pub.publish(self.answered[1])
@@ -57,12 +55,11 @@ class FddNode(Node):
         self.drain()
 
     def on_command(self, msg):
-        try:
-            stamp, torque = mu.decode_corner_command(msg)
-        except mu.MessageError as e:
+        command = decoded(self, mu.decode_corner_command, msg, TORQUE_TOPIC)
+        if command is None:
             self.dropped += 1
-            self.get_logger().warn(f'ignored {TORQUE_TOPIC}: {e}', throttle_duration_sec=1.0)
             return
+        stamp, torque = command
         self.commands[stamp] = torque
         self.drain()
 

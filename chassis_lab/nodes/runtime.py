@@ -1,9 +1,12 @@
-"""The two ends of every node's main(): start (refusing bad parameters with exit code 2), and
-spin until Ctrl-C or an external shutdown, then clean up."""
+"""What every node shares: the two ends of main(), start (refusing bad parameters with exit
+code 2) and spin until Ctrl-C or an external shutdown, then clean up; and decoding an incoming
+message, ignoring a malformed one with a warning."""
 import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+
+from .. import msgs_util as mu
 
 
 def start_node(name, factory, refused, args=None):
@@ -16,6 +19,16 @@ def start_node(name, factory, refused, args=None):
         print(f'{name}: error: {e}', file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(2)
+
+
+def decoded(node, decode, msg, topic):
+    """``decode(msg)``, or None after a throttled warning naming ``topic`` and what is wrong
+    (``msgs_util.MessageError``)."""
+    try:
+        return decode(msg)
+    except mu.MessageError as e:
+        node.get_logger().warn(f'ignored {topic}: {e}', throttle_duration_sec=1.0)
+        return None
 
 
 def spin_until_shutdown(node, on_exit=None):

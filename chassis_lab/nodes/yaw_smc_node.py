@@ -18,7 +18,7 @@ from ..core.dyc import YAW_NODE, build_yaw_law
 from ..core.params import ParameterError
 from ..core.timing import SimTimeSchedule
 from .controller_node import STATE_QOS, ControllerNode
-from .runtime import spin_until_shutdown, start_node
+from .runtime import decoded, spin_until_shutdown, start_node
 
 
 class YawNode(ControllerNode):
@@ -37,19 +37,15 @@ class YawNode(ControllerNode):
     def on_state(self, msg):
         if not self.uses_faults:
             return super().on_state(msg)
-        try:
-            snap = mu.decode_state(msg)
-        except mu.MessageError as e:
-            self.get_logger().warn(f'ignored vehicle/state: {e}', throttle_duration_sec=1.0)
+        snap = decoded(self, mu.decode_state, msg, 'vehicle/state')
+        if snap is None:
             return
         self.waiting.append(snap)
         self.drain()
 
     def on_faults(self, msg):
-        try:
-            verdict = mu.decode_faults(msg)
-        except mu.MessageError as e:
-            self.get_logger().warn(f'ignored {FAULTS_TOPIC}: {e}', throttle_duration_sec=1.0)
+        verdict = decoded(self, mu.decode_faults, msg, FAULTS_TOPIC)
+        if verdict is None:
             return
         self.verdicts[verdict.stamp_ns] = self.latest = verdict
         self.drain()

@@ -97,7 +97,7 @@ def label_of(path):
 
 
 def load_run(path, vehicle=None, label=None):
-    """Read the ride run in a recording; RecordingError when it has none."""
+    """Read the run in a recording; RecordingError when it has none."""
     rec = open_recording(path)
     if STATE_TOPIC not in rec.topics or not rec.topics[STATE_TOPIC].count:
         raise RecordingError(f'{path}: no {STATE_TOPIC} messages (topics: '

@@ -20,7 +20,7 @@ that several nodes declare, such as vehicle or force_limit, is set on all of the
 on one):
 {describe(PLANT_PARAMS)}
 
-ride metrics:
+metrics (ride; handling and full add the handling ones):
 {metric_descriptions()}
 """
 
@@ -64,7 +64,7 @@ def build_parser():
     run = sub.add_parser('run', formatter_class=argparse.RawDescriptionHelpFormatter,
                          help='run a scenario through the node graph (one process per node)',
                          description='Start plant_node and the controller nodes as processes, '
-                         'wait for the end of the scenario, stop them and print the ride metrics '
+                         'wait for the end of the scenario, stop them and print the metrics '
                          'computed from what was observed on vehicle/state.', epilog=EPILOG)
     _scenario_args(run)
     run.add_argument('--mode', choices=('lockstep', 'realtime'), default=None,
@@ -85,8 +85,8 @@ def build_parser():
     flt = sub.add_parser('faults', formatter_class=argparse.RawDescriptionHelpFormatter,
                          help='the fault-detection table: every torque fault on every wheel, '
                          'offline', description='Run the scenario offline once without a fault and '
-                         'once per wheel-torque fault (outage, degradation to 50 %%, amplification '
-                         'to 150 %%, stuck; each wheel; each onset), replacing its own faults, '
+                         'once per wheel-torque fault (outage, degradation to 50 %, amplification '
+                         'to 150 %, stuck; each wheel; each onset), replacing its own faults, '
                          'under a yaw law with fdd_node\'s FDD beside it, and print per case: when '
                          'the faulty wheel alarmed and the delay after the onset, whether it was '
                          'isolated (it alone alarmed), false alarms (another wheel, or before the '
@@ -162,13 +162,13 @@ def build_parser():
     rep.add_argument('--quiet', action='store_true', help='no progress output')
 
     ana = sub.add_parser('analyze', formatter_class=argparse.RawDescriptionHelpFormatter,
-                         help='ride metrics, plots and a report from recordings (no ROS needed)',
+                         help='metrics, plots and a report from recordings (no ROS needed)',
                          description='Read vehicle/state from recordings and print the ride '
                          'metrics (the same the launcher prints for the run); with --compare, '
                          'one table with the change against the first; with --plots, PNGs and '
                          'report.md in a folder. A recording whose recorder was killed is read '
                          'up to its last complete chunk, and the output says so.',
-                         epilog='ride metrics:\n' + metric_descriptions())
+                         epilog='metrics:\n' + metric_descriptions())
     ana.add_argument('recording', help='an .mcap file or a bag directory')
     ana.add_argument('--compare', nargs='+', default=[], metavar='OTHER',
                      help='more recordings, compared with the first')
@@ -459,7 +459,7 @@ def cmd_bicycle(args):
     print('  '.join(f'{h:>22}' if i else f'{h:<10}' for i, h in enumerate(head)))
     for name, r in runs.items():
         m = r.metrics()
-        print(f'{name:<10}' + ''.join(f'  {m[k]:>22.4g}' for k in (
+        print(f'{name:<10}' + ''.join(f'  {m[k]:>22.4g}' if m[k] == m[k] else f"  {'-':>22}" for k in (
             'peak_yaw_rate', 'peak_beta', 'time_beyond_beta_max', 'peak_moment', 'rms_error')))
     if args.plot:
         print(f'\nplot: {args.plot}')

@@ -1,9 +1,10 @@
 """Metric tables for the terminal."""
-from ..core.metrics import EVENT_METRICS, EVENT_SETTLE, RIDE_METRICS, metric_names, metric_unit
+from ..core.metrics import (EVENT_METRICS, EVENT_SETTLE, HANDLING_METRICS, RIDE_METRICS,
+                            metric_names, metric_unit)
 
 
 def metrics_table(columns):
-    """A text table of ride metrics; ``columns`` maps a label to a metrics dict.
+    """A text table of metrics; ``columns`` maps a label to a metrics dict.
 
     With more than one column, each column after the first also shows its change against the
     first in percent.
@@ -43,7 +44,8 @@ def run_notes(runs):
 
 def metric_descriptions():
     """The meaning of each metric, for --help."""
-    lines = [f'  {k:20s} {unit:7s} {doc}' for k, (unit, doc) in RIDE_METRICS.items()]
+    lines = [f'  {k:20s} {unit:7s} {doc}'
+             for k, (unit, doc) in {**RIDE_METRICS, **HANDLING_METRICS}.items()]
     lines.append(f"  event_<name>: {', '.join(EVENT_METRICS)} over the event window of a run "
                  f'whose road input is zero at both ends (a bump): from the sample before the first '
                  f'wheel meets it to {EVENT_SETTLE:g} s after the last one left it; independent of '
