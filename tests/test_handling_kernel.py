@@ -18,6 +18,7 @@ import pytest
 
 from chassis_lab.core import handling as hm
 from chassis_lab.core import handling_kernel as hk
+from chassis_lab.core import jit
 from chassis_lab.core.handling import THESIS_HANDLING as P
 
 needs_numba = pytest.mark.skipif(hk.numba is None, reason='numba is not installed')
@@ -265,6 +266,7 @@ def test_selection(monkeypatch):
     monkeypatch.delenv('CHASSIS_LAB_NO_NUMBA')
     expected = hk.NumpyHandling if hk.numba is None else hk.HandlingKernel
     assert type(hk.handling_dynamics(P, hm.THESIS_SLIP, DT)) is expected
+    monkeypatch.setattr(jit, 'numba', None)        # what numba_available() reads
     monkeypatch.setattr(hk, 'numba', None)
     assert type(hk.handling_dynamics(P, hm.THESIS_SLIP, DT)) is hk.NumpyHandling
     with pytest.raises(ImportError):
@@ -272,7 +274,8 @@ def test_selection(monkeypatch):
 
 
 def test_works_without_numba():
-    """With numba unimportable the module imports and its numpy path steps."""
+    """With numba unimportable the module imports and its numpy path steps, and so does a full
+    car with a path-following driver on a rough road (the other kernels' numpy paths)."""
     script = ('import sys; sys.modules["numba"] = None\n'
               'import numpy as np\n'
               'from chassis_lab.core import handling as hm, handling_kernel as hk\n'
@@ -281,7 +284,12 @@ def test_works_without_numba():
               'assert type(d) is hk.NumpyHandling and hk.numba is None\n'
               'x = d.step(hm.straight_running(p, 20.0), 0.01, np.zeros(4), hm.static_loads(p),'
               ' np.ones(4))\n'
-              'assert np.all(np.isfinite(x)) and x[hm.VX] < 20.0\n')
+              'assert np.all(np.isfinite(x)) and x[hm.VX] < 20.0\n'
+              'from chassis_lab.config import Scenario, config_dir\n'
+              'from chassis_lab.tools.offline import run_offline\n'
+              'path = config_dir() / "scenarios" / "full_iso3888_rough_80kmh.yaml"\n'
+              'plant, snaps = run_offline(Scenario(path, ["duration=0.05"]))\n'
+              'assert len(snaps) == 51 and np.isfinite(snaps[-1].x).all()\n')
     proc = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == 0, proc.stderr

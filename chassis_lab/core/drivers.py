@@ -13,6 +13,8 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
+from . import kernels
+from .jit import enabled as compiled
 from .params import Param, ParameterError
 
 #: ramp of the J-turn preset (spec §9), s
@@ -153,6 +155,9 @@ class Path:
     def point_at(self, s):
         """(X, Y) at arc length s (scalar or array): straight on beyond the ends, or round the
         loop."""
+        if compiled() and isinstance(s, float):    # a driver's step (path_kernel, same numbers)
+            return np.array(kernels.point_at(s, self.points, self._unit, self.s,
+                                                 self._loop_code))
         s = np.asarray(s, dtype=float)
         if self.loop_from is not None:
             start = self.s[self.loop_from]
@@ -175,14 +180,16 @@ class Path:
         near the open ends the offset is from the straight extension of the end segment. At a
         vertex |e| is the distance to it and its sign says on which side of the path it lies.
         """
+        if np.ndim(X) == 0 and np.ndim(Y) == 0:
+            # one point (a driver's step): only the segments near it, if near enough
+            x, y = float(X), float(Y)
+            near = self._cells.get(_cell((x, y), GRID_CELL))
+            if near is not None:
+                s, e = self._project_one(x, y, near)
+                if abs(e) < GRID_CELL:    # then no segment outside the cell can be nearer
+                    return s, e
         X, Y = np.broadcast_arrays(np.asarray(X, dtype=float), np.asarray(Y, dtype=float))
         p = np.stack([X.ravel(), Y.ravel()], axis=-1)
-        if X.ndim == 0:   # one point (a driver's step): only the segments near it, if near enough
-            near = self._cells.get(_cell(p[0], GRID_CELL))
-            if near is not None:
-                s, e = self._project(p, near)
-                if abs(e[0]) < GRID_CELL:    # then no segment outside the cell can be nearer
-                    return float(s[0]), float(e[0])
         s_out, e_out = np.empty(len(p)), np.empty(len(p))
         chunk = max(1, 2_000_000 // len(self._len))
         for i in range(0, len(p), chunk):
@@ -190,6 +197,19 @@ class Path:
         if X.ndim == 0:
             return float(s_out[0]), float(e_out[0])
         return s_out.reshape(X.shape), e_out.reshape(X.shape)
+
+    @property
+    def _loop_code(self):
+        return -1 if self.loop_from is None else self.loop_from
+
+    def _project_one(self, x, y, segments):
+        """(s, e) of the point (x, y) on the segments listed: compiled (kernels, the same
+        numbers), or :meth:`_project`."""
+        if compiled():
+            return kernels.project_point(x, y, segments, self.points, self._seg, self._len,
+                                             self._unit, self.s, self._loop_code)
+        s, e = self._project(np.array([[x, y]]), segments)
+        return float(s[0]), float(e[0])
 
     def _project(self, p, segments=None):
         """Project points p (N, 2) onto the path's segments (or onto those listed, in order)."""

@@ -22,18 +22,13 @@ the tyre slopes, which the derivatives do not use, are not computed there.
 No ``fastmath``: the results must not depend on how LLVM reorders them.
 """
 import math
-import os
 
 import numpy as np
 
 from . import handling as hm
 from . import tyre
 from .integrate import integrate
-
-try:
-    import numba
-except ImportError:          # the numpy path still works
-    numba = None
+from .jit import enabled as numba_available, jit as _jit, numba
 
 __all__ = ['HandlingKernel', 'NumpyHandling', 'handling_dynamics', 'numba_available',
            'MAX_SUBSTEPS']
@@ -84,13 +79,6 @@ def _pack(params, slip, dt, max_substeps, longitudinal=tyre.THESIS_LONGITUDINAL,
     if slip.combined == 'ellipse' and not (longitudinal.a0 > 1.0 and lateral.a0 > 1.0):
         raise ValueError('the combined-slip ellipse needs Magic Formula curves with C > 1')
     return c
-
-
-def _identity(f=None, **_):
-    return f if f is not None else _identity
-
-
-_jit = numba.njit(cache=True) if numba is not None else _identity
 
 
 # --- scalar helpers: numpy's semantics, one value at a time -----------------------------------
@@ -607,11 +595,6 @@ class HandlingKernel(NumpyHandling):
             gamma_dot, phi = _yaw_terms(_state(x), float(steer), float(steer_rate), _vec4(fz),
                                         _vec4(mu), self._c, self._w, g)
         return gamma_dot, phi, g
-
-
-def numba_available():
-    """True when the compiled path is used: numba imports and CHASSIS_LAB_NO_NUMBA is not '1'."""
-    return numba is not None and os.environ.get('CHASSIS_LAB_NO_NUMBA') != '1'
 
 
 def handling_dynamics(params, slip=hm.THESIS_SLIP, dt=1e-3, max_substeps=MAX_SUBSTEPS):

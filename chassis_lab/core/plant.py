@@ -45,7 +45,9 @@ import math
 import numpy as np
 
 from . import handling as hm
+from . import kernels
 from .handling_kernel import handling_dynamics
+from .jit import enabled as compiled
 from .linsys import discretize
 from .ride import HEAVE, HUB, N_DOF, PITCH, ROLL
 
@@ -101,6 +103,16 @@ class RideDynamics:
             self._sub_coupling = (discretize(model.A, self._coupling_matrix(), model.F, dt / n).Gu
                                   if coupled else None)
             self._sub_fractions = np.arange(n + 1) / n
+            p, o = model.params, model.options
+            self._contact = np.array([o.tyre_contact == 'unilateral', o.end_stops,
+                                      p.bump_stop_travel, p.rebound_stop_travel, p.k_t,
+                                      *model.static_wheel_loads()], dtype=float)
+            self._stop_k = np.array([p.stop_k1, p.stop_k3], dtype=float)
+            self._sub_matrices = tuple(np.ascontiguousarray(m) for m in (
+                self._sub.Phi, self._sub.Gu, self._sub.G0, self._sub.G1,
+                self._sub_coupling if coupled else np.zeros((2 * N_DOF, 6)), self._sub_wheel,
+                model.G))
+            self._no_coupling = np.zeros(0)
 
     def _coupling_matrix(self):
         E = np.zeros((N_DOF, 6))
@@ -117,6 +129,8 @@ class RideDynamics:
         if not self.model.options.nonlinear or not (self._in_contact(x, w0)
                                                     or self._in_contact(x_linear, w1)):
             return x_linear
+        if compiled():
+            return self._compiled_substeps(x, u, s0, s1, coupling)
         sub, model = self._sub, self.model
         # The road at the sub-steps' ends, not read linearly between w0 and w1: where a wheel
         # flies, where it lands matters.
@@ -132,7 +146,19 @@ class RideDynamics:
                  + self._sub_wheel @ (0.5 * (lift_a + lift_b)))
         return x
 
+    def _compiled_substeps(self, x, u, s0, s1, coupling):
+        """The sub-steps below, compiled (``kernels.contact_substeps``, the same numbers)."""
+        road = self.road
+        (xs_l, xs_r), (hs_l, hs_r), (sl_l, sl_r) = road.s, road.h, road._slopes
+        return kernels.contact_substeps(
+            np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(u, dtype=float),
+            self._no_coupling if coupling is None else np.ascontiguousarray(coupling, dtype=float),
+            float(s0), float(s1), self._sub_fractions, self.model.params.wheelbase,
+            *self._sub_matrices, self._contact, self._stop_k, xs_l, hs_l, sl_l, xs_r, hs_r, sl_r)
+
     def _in_contact(self, x, w):
+        if compiled() and kernels.clear_of_contact(x, w, self.model.G, self._contact):
+            return False
         stops, lift = self.model.contact_forces(x, w)
         return bool(np.any(stops) or np.any(lift))
 

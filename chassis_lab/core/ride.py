@@ -227,7 +227,9 @@ class RideModel:
             return np.zeros(np.shape(x)[:-1] + (4,))
         pen = self.stop_penetration(x)
         p = self.params
-        return p.stop_k1 * pen + p.stop_k3 * pen ** 3
+        # pen³ as two products, not numpy's pow: the same number on every CPU and in the
+        # compiled contact step (kernels.contact_substeps)
+        return p.stop_k1 * pen + p.stop_k3 * (pen * pen * pen)
 
     def linear_tyre_loads(self, x, z_r):
         """Total normal load per corner of the linear tyre, F_s + k_t·(z_r − z_u) (N): negative

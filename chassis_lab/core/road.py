@@ -16,6 +16,9 @@ import math
 import numpy as np
 from scipy.special import k1
 
+from . import kernels
+from .jit import enabled as compiled
+
 #: ISO 8608 displacement PSD at n0 = 0.1 cycle/m, m³: the geometric mean of each class
 #: (the class bounds are half and twice these values).
 ISO8608_GD0 = {c: 16e-6 * 4 ** i for i, c in enumerate('ABCDEFGH')}
@@ -62,8 +65,14 @@ class Road:
 
     def _corner_inputs_at(self, s_front, wheelbase):
         """:meth:`corner_inputs` at one distance (a plant's step), with scalar arithmetic: the
-        same numbers as np.interp and the segment lookup of :meth:`height`, at a tenth the cost."""
+        same numbers as np.interp and the segment lookup of :meth:`height`, at a tenth the cost;
+        compiled where numba is (``kernels.corner_inputs_at``, the same numbers again)."""
         heights, slopes = np.zeros(4), np.zeros(4)
+        if compiled():
+            (xs_l, xs_r), (hs_l, hs_r), (sl_l, sl_r) = self.s, self.h, self._slopes
+            kernels.corner_inputs_at(s_front, wheelbase, xs_l, hs_l, sl_l, xs_r, hs_r, sl_r,
+                                     heights, slopes)
+            return heights, slopes
         for corner, track in enumerate(CORNER_TRACK):
             s = s_front - (wheelbase if corner >= 2 else 0.0)
             xs, hs = self.s[track], self.h[track]

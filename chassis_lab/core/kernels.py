@@ -1,0 +1,208 @@
+"""Scalar kernels of a plant step, compiled with numba (:mod:`~chassis_lab.core.jit`): the one
+point a path-following driver projects each step, the road under the four wheels at one
+distance, and whether the ride model's contact forces can act.
+
+In numpy each is a few dozen calls on arrays of a handful of elements, 10–100 µs a step; here a
+microsecond. Each repeats its numpy reference operation for operation, in the same order (the
+first of equal distances wins, ``x**2`` as ``x*x``, the C library's ``hypot`` as ``np.hypot``
+has it, numpy's interpolation formula), so the two give the same numbers to the bit (tested on
+random inputs), or, for the contact test, only answers where the answer cannot depend on
+rounding and leaves the rest to the reference.
+
+- :func:`project_point`, :func:`point_at`: ``drivers.Path._project`` and ``Path.point_at`` for
+  one point (``loop_from`` passed as −1 for an open path);
+- :func:`corner_inputs_at`: ``road.Road.corner_inputs`` at one distance;
+- :func:`clear_of_contact`: True when no contact force of ``ride.RideModel.contact_forces``
+  can act, with a margin far above rounding;
+- :func:`contact_substeps`: the sub-steps of ``plant.RideDynamics.step`` while a contact force
+  acts (its products through np.dot, the BLAS that numpy's ``@`` calls: the same numbers).
+"""
+import math
+
+import numpy as np
+
+from .jit import jit
+
+
+@jit
+def project_point(px, py, index, points, seg, length, unit, s, loop_from):
+    """(arc length, signed lateral offset) of (px, py) on the segments ``index``."""
+    best, best_d2, best_t, best_rx, best_ry = -1, 0.0, 0.0, 0.0, 0.0
+    for j in range(len(index)):
+        k = index[j]
+        rx, ry = px - points[k, 0], py - points[k, 1]
+        sx, sy = seg[k, 0], seg[k, 1]
+        t = (rx * sx + ry * sy) / (length[k] * length[k])
+        t = min(max(t, 0.0), 1.0)
+        dx, dy = rx - t * sx, ry - t * sy
+        d2 = dx * dx + dy * dy
+        if best < 0 or d2 < best_d2:
+            best, best_d2, best_t, best_rx, best_ry = j, d2, t, rx, ry
+    i = index[best]
+    ti, rx, ry = best_t, best_rx, best_ry
+    sx, sy = seg[i, 0], seg[i, 1]
+    last = len(length) - 1
+    start_ext = i == 0 and ti == 0.0 and loop_from != 0
+    end_ext = i == last and ti == 1.0 and loop_from < 0
+    if start_ext or end_ext:
+        ti = (rx * sx + ry * sy) / (length[i] * length[i])
+    dx, dy = rx - ti * sx, ry - ti * sy
+    tx, ty = unit[i, 0], unit[i, 1]
+    if ti == 1.0 and not end_ext:
+        nxt = i + 1 if i < last else (last if loop_from < 0 else loop_from)
+        tx, ty = tx + unit[nxt, 0], ty + unit[nxt, 1]
+    elif ti == 0.0 and not start_ext:
+        prev = i - 1 if i > 0 else last
+        tx, ty = tx + unit[prev, 0], ty + unit[prev, 1]
+    side = np.sign(tx * dy - ty * dx)
+    return s[i] + ti * length[i], side * math.hypot(dx, dy)
+
+
+@jit
+def _interp(x, xp, fp):
+    """np.interp for one x inside [xp[0], xp[-1]], as numpy's C code has it: f_j where x = x_j,
+    else slope·(x − x_j) + f_j."""
+    if x == xp[-1]:
+        return fp[-1]
+    lo, hi = 0, len(xp) - 1
+    while hi - lo > 1:             # xp[lo] <= x < xp[hi]
+        mid = (lo + hi) // 2
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    if xp[lo] == x:
+        return fp[lo]
+    slope = (fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo])
+    value = slope * (x - xp[lo]) + fp[lo]
+    if value != value:             # numpy's fallback for an infinite slope
+        value = slope * (x - xp[lo + 1]) + fp[lo + 1]
+        if value != value and fp[lo] == fp[lo + 1]:
+            value = fp[lo]
+    return value
+
+
+@jit
+def point_at(s_query, points, unit, s, loop_from):
+    """(X, Y) at arc length ``s_query``, as :meth:`drivers.Path.point_at` for one value."""
+    total = s[-1]
+    q = s_query
+    if loop_from >= 0 and q > total:
+        start = s[loop_from]
+        q = start + np.mod(q - start, total - start)
+    if q < 0.0:
+        return points[0, 0] + q * unit[0, 0], points[0, 1] + q * unit[0, 1]
+    if q > total:
+        beyond = q - total
+        return points[-1, 0] + beyond * unit[-1, 0], points[-1, 1] + beyond * unit[-1, 1]
+    return _interp(q, s, points[:, 0]), _interp(q, s, points[:, 1])
+
+
+@jit
+def _track_at(s, xs, hs, slopes):
+    """(height, slope) of one track at one distance, as ``Road._corner_inputs_at`` has it."""
+    n = len(xs)
+    if n < 2 or s <= xs[0] or s >= xs[-1]:
+        height = hs[0] if s <= xs[0] else hs[-1]
+        return height, (slopes[0] if n >= 2 and s == xs[0] else 0.0)
+    lo, hi = 0, n - 1              # the segment xs[lo] <= s < xs[lo + 1]
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if xs[mid] <= s:
+            lo = mid
+        else:
+            hi = mid
+    return _interp(s, xs[lo:lo + 2], hs[lo:lo + 2]), slopes[lo]
+
+
+@jit
+def corner_inputs_at(s_front, wheelbase, xs_left, hs_left, slopes_left, xs_right, hs_right,
+                     slopes_right, heights, slopes):
+    """Road height and slope per corner fl, fr, rl, rr into ``heights``, ``slopes`` (4 each) with
+    the front axle at ``s_front``, the rear one ``wheelbase`` behind."""
+    for corner in range(4):
+        s = s_front - (wheelbase if corner >= 2 else 0.0)
+        if corner % 2 == 0:
+            heights[corner], slopes[corner] = _track_at(s, xs_left, hs_left, slopes_left)
+        else:
+            heights[corner], slopes[corner] = _track_at(s, xs_right, hs_right, slopes_right)
+
+
+#: how far from the onset of a contact force the compiled test must find every corner to say
+#: "clear" (a deflection in m, a tyre load in N): many orders above the rounding of either
+CONTACT_MARGIN_M = 1e-9
+CONTACT_MARGIN_N = 1e-6
+
+
+@jit
+def clear_of_contact(x, z_r, G, contact):
+    """True when, at ride state ``x`` over road heights ``z_r``, every corner is more than the
+    margins away from its end stops (``contact[1] > 0``: stops modelled, at compression
+    ``contact[2]`` and extension ``contact[3]`` from static, m) and its linear tyre load is above
+    them (``contact[0] > 0``: unilateral tyre, stiffness ``contact[4]`` N/m, static loads
+    ``contact[5:9]`` N). False means "perhaps in contact" (also for a non-finite state): the
+    caller asks the reference."""
+    for c in range(4):
+        hub = x[3 + c]
+        d = (x[0] * G[0, c] + x[1] * G[1, c] + x[2] * G[2, c]) - hub
+        if contact[1] > 0.0 and not (-d - contact[2] < -CONTACT_MARGIN_M
+                                     and d - contact[3] < -CONTACT_MARGIN_M):
+            return False
+        if contact[0] > 0.0 and not (contact[5 + c] + contact[4] * (z_r[c] - hub)
+                                     > CONTACT_MARGIN_N):
+            return False
+    return True
+
+
+@jit
+def _maximum(a, b):
+    """np.maximum for two floats (NaN propagates)."""
+    return a if (a > b or a != a) else b
+
+
+@jit
+def _contact_forces(x, z_r, G, contact, stop_k, stops, lift):
+    """``ride.RideModel.contact_forces`` into ``stops``, ``lift`` (stop rates ``stop_k`` = k1, k3)."""
+    d = np.dot(x[:3], G) - x[3:7]
+    for c in range(4):
+        if contact[1] > 0.0:
+            pen = _maximum(-d[c] - contact[2], 0.0) - _maximum(d[c] - contact[3], 0.0)
+            stops[c] = stop_k[0] * pen + stop_k[1] * (pen * pen * pen)
+        else:
+            stops[c] = 0.0
+        if contact[0] > 0.0:
+            lift[c] = _maximum(-(contact[5 + c] + contact[4] * (z_r[c] - x[3 + c])), 0.0)
+        else:
+            lift[c] = 0.0
+
+
+@jit
+def contact_substeps(x, u, coupling, s0, s1, fractions, wheelbase, Phi, Gu, G0, G1, Gc, Gw, G,
+                     contact, stop_k, xs_left, hs_left, slopes_left, xs_right, hs_right,
+                     slopes_right):
+    """The contact branch of ``plant.RideDynamics.step``: the step from s0 to s1 in sub-steps,
+    each the exact linear sub-step (``Phi``, ``Gu``, ``G0``, ``G1``; coupling inputs through
+    ``Gc`` when ``coupling`` has any) plus the contact forces by the exponential trapezoidal
+    rule (``Gw``: a wheel force as a road height), the road sampled at the sub-steps. Products
+    through np.dot (the BLAS numpy's ``@`` uses) and sums in the reference's order, so the same
+    numbers."""
+    n = len(fractions) - 1
+    w = np.empty((n + 1, 4))
+    slope = np.empty(4)
+    span = s1 - s0
+    for k in range(n + 1):
+        corner_inputs_at(s0 + fractions[k] * span, wheelbase, xs_left, hs_left, slopes_left,
+                         xs_right, hs_right, slopes_right, w[k], slope)
+    stops_a, lift_a = np.empty(4), np.empty(4)
+    stops_b, lift_b = np.empty(4), np.empty(4)
+    for k in range(n):
+        wa, wb = w[k], w[k + 1]
+        linear = np.dot(Phi, x) + np.dot(Gu, u) + np.dot(G0, wa) + np.dot(G1, wb)
+        if len(coupling) > 0:
+            linear = linear + np.dot(Gc, coupling)
+        _contact_forces(x, wa, G, contact, stop_k, stops_a, lift_a)
+        predicted = linear + np.dot(Gu, stops_a) + np.dot(Gw, lift_a)
+        _contact_forces(predicted, wb, G, contact, stop_k, stops_b, lift_b)
+        x = (linear + np.dot(Gu, 0.5 * (stops_a + stops_b))
+             + np.dot(Gw, 0.5 * (lift_a + lift_b)))
+    return x

@@ -1,0 +1,115 @@
+"""The compiled scalar kernels of a plant step (core/kernels.py) against their numpy references:
+the same numbers to the bit, and a contact test that never says "clear" where a contact force
+acts."""
+import numpy as np
+import pytest
+
+from chassis_lab.config import Scenario
+from chassis_lab.core import drivers as drv, jit, kernels, road as rd
+from chassis_lab.core.scenario import build_plant
+from conftest import SCENARIOS
+
+needs_numba = pytest.mark.skipif(jit.numba is None, reason='numba is not installed')
+
+PATHS = {
+    'iso3888_1': drv.iso3888_1(1.8).path,
+    'iso3888_2': drv.iso3888_2(1.8).path,
+    'circle_left': drv.circle_path(40.0),
+    'circle_right_loop_from_0': drv.circle_path(-25.0, run_in=0.0),
+    'right_angles': drv.Path(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [20.0, 10.0]])),
+}
+
+
+@needs_numba
+@pytest.mark.parametrize('name', sorted(PATHS))
+def test_one_point_projection_equals_the_numpy_projection_to_the_bit(name):
+    path = PATHS[name]
+    rng = np.random.default_rng(7)
+    lo, hi = path.points.min(axis=0) - 15.0, path.points.max(axis=0) + 15.0
+    # random points, points near the path, and the vertices themselves (ties, t = 0 or 1)
+    points = np.concatenate([rng.uniform(lo, hi, size=(3000, 2)),
+                             path.points + rng.normal(0.0, 0.3, path.points.shape), path.points])
+    checked = 0
+    for x, y in points:
+        near = path._cells.get(drv._cell((x, y), drv.GRID_CELL))
+        if near is None:
+            continue
+        s_ref, e_ref = path._project(np.array([[x, y]]), near)
+        got = kernels.project_point(x, y, near, path.points, path._seg, path._len, path._unit,
+                                    path.s, path._loop_code)
+        assert got == (s_ref[0], e_ref[0]), (x, y)
+        checked += 1
+    assert checked > 1000
+
+
+@needs_numba
+@pytest.mark.parametrize('name', sorted(PATHS))
+def test_point_at_equals_numpy_to_the_bit(name):
+    path = PATHS[name]
+    rng = np.random.default_rng(8)
+    for s in np.concatenate([rng.uniform(-20.0, 2.5 * path.length, 3000), path.s,
+                             [0.0, path.length, -0.0]]):
+        expected = path.point_at(np.asarray(s))          # the array path
+        got = kernels.point_at(float(s), path.points, path._unit, path.s, path._loop_code)
+        assert np.array_equal(expected, got), s
+
+
+def test_project_and_point_at_give_the_same_numbers_with_and_without_numba(monkeypatch):
+    path = PATHS['iso3888_1']
+    queries = [(30.0 + 0.37 * k, 0.8 * np.sin(0.1 * k)) for k in range(200)]
+    compiled = [(path.project(x, y), tuple(path.point_at(x + 6.0))) for x, y in queries]
+    monkeypatch.setenv('CHASSIS_LAB_NO_NUMBA', '1')
+    assert not jit.enabled()
+    reference = [(path.project(x, y), tuple(path.point_at(x + 6.0))) for x, y in queries]
+    assert compiled == reference
+
+
+ROADS = {'flat': rd.flat_road(), 'bump': rd.trapezoidal_bump(0.1, 0.2, 0.5, 4.0),
+         'step_left': rd.trapezoidal_bump(0.05, 0.0, 1.0, 3.0, tracks='left'),
+         'iso_c': rd.iso8608_road('C', 200.0, 3)}
+
+
+@pytest.mark.parametrize('name', sorted(ROADS))
+def test_road_at_one_distance_equals_the_array_lookup_with_and_without_numba(name, monkeypatch):
+    road = ROADS[name]
+    rng = np.random.default_rng(9)
+    wheelbase = 2.6
+    s = np.concatenate([rng.uniform(-5.0, road.s[0][-1] + 10.0, 3000), road.s[0][:300],
+                        road.s[0][:300] + wheelbase])
+    heights, slopes = road.corner_inputs(s, wheelbase)        # the array path (np.interp)
+    for use_numba in ('0', '1'):
+        monkeypatch.setenv('CHASSIS_LAB_NO_NUMBA', use_numba)
+        for k in range(len(s)):
+            h, g = road.corner_inputs(float(s[k]), wheelbase)
+            assert np.array_equal(h, heights[k]) and np.array_equal(g, slopes[k]), (use_numba, s[k])
+
+
+@needs_numba
+def test_contact_test_says_clear_only_where_no_contact_force_acts():
+    scenario = Scenario(SCENARIOS / 'full_iso3888_rough_80kmh.yaml')
+    plant = build_plant(scenario.plant, scenario.vehicle)
+    model, ride = plant.model, plant.ride
+    rng = np.random.default_rng(10)
+    p = model.params
+    clear = contact = 0
+    for _ in range(20000):
+        x = np.zeros(14)
+        x[:7] = rng.normal(0.0, [0.01, 0.005, 0.005, 0.005, 0.005, 0.005, 0.005])
+        x[7:] = rng.normal(0.0, 0.3, 7)
+        w = rng.normal(0.0, 0.01, 4)
+        # put one corner within a hair of a threshold now and then
+        c = rng.integers(4)
+        edge = rng.choice(3)
+        d_target = [-p.bump_stop_travel, p.rebound_stop_travel, None][edge]
+        if d_target is not None:
+            x[3 + c] = (x[:3] @ model.G)[c] - d_target + rng.normal(0.0, 1e-8)
+        else:
+            x[3 + c] = w[c] + model.static_wheel_loads()[c] / p.k_t + rng.normal(0.0, 1e-8)
+        stops, lift = model.contact_forces(x, w)
+        acts = bool(np.any(stops) or np.any(lift))
+        says_clear = kernels.clear_of_contact(x, w, model.G, ride._contact)
+        assert not (says_clear and acts), (x, w)
+        clear += says_clear
+        contact += acts
+    assert clear > 1000 and contact > 300
+    assert not kernels.clear_of_contact(np.full(14, np.nan), np.zeros(4), model.G, ride._contact)
