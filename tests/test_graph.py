@@ -1,6 +1,7 @@
 """The whole node graph through the launcher: equality with the offline runner, repeatability,
 comparison tables, clean shutdown (also on Ctrl-C), bad parameters, a plant restart."""
 import json
+import os
 import signal
 import subprocess
 import time
@@ -103,6 +104,27 @@ def test_ctrl_c_stops_every_node(tmp_path):
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
     assert 'interrupted' in err
+    assert not processes_mentioning(str(out))
+
+
+def test_nodes_end_when_the_launcher_is_killed(tmp_path):
+    """SIGKILL gives the launcher no chance to stop its nodes (each in its own session): they
+    must end on their own (the parent-death signal), the recorder among them."""
+    out = tmp_path / 'killed'
+    proc = chassis_lab_process('run', BUMP, '--controller', 'lqr', '--quiet', '--domain-id',
+                               domain(), '--out', out, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while len(processes_mentioning(str(out))) < 3 and time.monotonic() < deadline:
+        time.sleep(0.2)
+    nodes = processes_mentioning(str(out))
+    assert len(nodes) >= 3, nodes        # plant, controller, recorder
+    time.sleep(1.0)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    deadline = time.monotonic() + 15
+    while processes_mentioning(str(out)) and time.monotonic() < deadline:
+        time.sleep(0.2)
     assert not processes_mentioning(str(out))
 
 

@@ -1,6 +1,10 @@
 """What every node shares: the two ends of main(), start (refusing bad parameters with exit
-code 2) and spin until Ctrl-C or an external shutdown, then clean up; and decoding an incoming
-message, ignoring a malformed one with a warning."""
+code 2; ending with the launcher that started it) and spin until Ctrl-C or an external
+shutdown, then clean up; and decoding an incoming message, ignoring a malformed one with a
+warning."""
+import ctypes
+import os
+import signal
 import sys
 
 import rclpy
@@ -9,9 +13,34 @@ from rclpy.executors import ExternalShutdownException
 from .. import msgs_util as mu
 
 
+#: set by the launcher to its process id in each node it starts (tools.graph.NodeProcesses)
+PARENT_ENV = 'CHASSIS_LAB_PARENT_PID'
+_PR_SET_PDEATHSIG = 1     # linux/prctl.h
+
+
+def end_with_parent(name):
+    """For a node the launcher started (``CHASSIS_LAB_PARENT_PID`` set): have Linux send it
+    SIGTERM when the launcher dies, however it dies (SIGKILL, a closed terminal), and exit at
+    once if it has died already. SIGTERM ends a node as cleanly as Ctrl-C (a recording is
+    closed). The signal comes when the launcher's thread that started the node ends, which for
+    ``chassis-lab run`` is its main thread. Elsewhere (no variable, not Linux): nothing."""
+    parent = os.environ.get(PARENT_ENV)
+    if not parent or not sys.platform.startswith('linux'):
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+        print(f'{name}: warning: cannot follow the launcher (prctl: '
+              f'{os.strerror(ctypes.get_errno())})', file=sys.stderr)
+    if os.getppid() != int(parent):     # the launcher ended before the line above
+        print(f'{name}: the launcher (pid {parent}) has ended; exiting', file=sys.stderr)
+        sys.exit(1)
+
+
 def start_node(name, factory, refused, args=None):
     """rclpy.init, then ``factory()``; an exception in ``refused`` (a bad parameter) prints
-    ``name: error: ...`` and exits with code 2."""
+    ``name: error: ...`` and exits with code 2. A node the launcher started ends with it
+    (:func:`end_with_parent`)."""
+    end_with_parent(name)
     rclpy.init(args=args)
     try:
         return factory()

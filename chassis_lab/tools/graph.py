@@ -8,6 +8,8 @@ import subprocess
 import sys
 import time
 
+from ..nodes.runtime import PARENT_ENV
+
 #: the entry module of each node
 NODE_MODULES = {
     'plant_node': 'chassis_lab.nodes.plant_node',
@@ -52,13 +54,15 @@ class NodeProcesses:
         self.procs = {}
 
     def start(self, name, params_files, ros_args=()):
-        """Start node ``name`` as its own process (own session, so a Ctrl-C reaches only us)."""
+        """Start node ``name`` as its own process (own session, so a Ctrl-C reaches only us),
+        told our process id so that it ends when we do, even killed (``runtime.end_with_parent``)."""
         cmd = [sys.executable, '-m', NODE_MODULES[name], '--ros-args']
         for path in params_files:
             cmd += ['--params-file', str(path)]
         cmd += list(ros_args)
         log = open(self.log_dir / f'{name}.log', 'w')
-        self.procs[name] = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+        env = dict(self.env, **{PARENT_ENV: str(os.getpid())})
+        self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
                                             stdin=subprocess.DEVNULL, start_new_session=True)
         log.close()
         return self.procs[name]
