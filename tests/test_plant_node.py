@@ -95,7 +95,7 @@ def test_lockstep_plant_over_topics_matches_offline_and_survives_bad_commands(tm
 
 def test_realtime_plant_holds_commands_and_goes_passive_on_timeout(tmp_path):
     _, sections = plant_sections('duration=1.0', 'road.type=flat', mode='realtime',
-                                 realtime_rate=200.0, command_timeout=0.05)
+                                 realtime_rate=200.0, command_timeout=0.05, diagnostics_rate=20.0)
     states = []
     with graph_node('test_rt') as (node, ex), node_processes(tmp_path, sections) as (procs, params):
         pub = node.create_publisher(JointState, 'suspension/force_cmd', QOS)
@@ -121,6 +121,15 @@ def test_realtime_plant_holds_commands_and_goes_passive_on_timeout(tmp_path):
     assert late and all(np.all(s.u == 0.0) for s in late)
     final = [s for d in diags for s in d.status if s.message.startswith('finished')][-1]
     assert int({kv.key: kv.value for kv in final.values}['timeouts']) > 0
+    # passive actuators are a warning naming the topic, not 'running' at level OK
+    running = [(mu.time_to_ns(d.header.stamp), s) for d in diags for s in d.status
+               if s.message.startswith('running')]
+    answered = [s for t, s in running if 100_000_000 <= t <= 300_000_000]
+    silent = [s for t, s in running if t >= 400_000_000] + [final]
+    assert answered and all(s.level == mu.LEVEL_OK for s in answered)
+    assert silent and all(s.level == mu.LEVEL_WARN and 'actuators passive' in s.message
+                          and 'suspension/force_cmd' in s.message for s in silent)
+    assert {kv.key: kv.value for kv in final.values}['passive'] == 'suspension/force_cmd'
 
 
 def test_bad_parameter_exits_with_its_name(tmp_path):

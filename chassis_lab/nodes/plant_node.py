@@ -51,6 +51,7 @@ class PlantNode(Node):
         self.done = Future()   # result: the process exit code
         self.resends = 0       # of the state now waiting for its answers
         self.counts = {'dropped': 0, 'stale': 0, 'resent': 0, 'timeouts': 0}
+        self.passive_topics = []     #: command topics timed out at the last real-time tick
         self.tick_times = []
 
         self.clock_pub = self.create_publisher(Clock, 'clock', 10)
@@ -144,7 +145,13 @@ class PlantNode(Node):
     def publish_diagnostics(self, stamp_ns, level, message):
         values = dict(self.counts, **self.plant.counters(), faults=self.values['faults'] or 'none',
                       step=self.plant.k, steps=self.plant.steps, mode=self.values['mode'])
+        values['passive'] = ','.join(self.passive_topics) or 'none'
         if level == mu.LEVEL_OK:
+            if self.passive_topics:
+                message = (f'{message}; actuators passive: no command on '
+                           f'{", ".join(self.passive_topics)} for more than '
+                           f'{self.values["command_timeout"]:g} s')
+                level = mu.LEVEL_WARN
             for severity, text in self.plant.conditions():
                 message = f'{message}; {text}'
                 level = mu.LEVEL_WARN if severity == 'warn' else level
@@ -226,17 +233,19 @@ class PlantNode(Node):
         self.tick_times.append(time.perf_counter())
         now_ns = self.plant.k * self.plant.dt_ns
         timeout_ns = self.values['command_timeout'] * 1e9
-        commands = {}
+        commands, passive = {}, []
         for topic in self.topics:
             stamp_ns, value = self.held[topic]
             if stamp_ns is None or (timeout_ns > 0 and now_ns - stamp_ns > timeout_ns):
                 self.counts['timeouts'] += 1
                 if self.plant.k > 0:
+                    passive.append(topic)
                     self.get_logger().warn(f'{topic}: no command newer than '
                                            f'{self.values["command_timeout"]} s; actuators passive',
                                            throttle_duration_sec=1.0)
             else:
                 commands[COMMAND_KINDS[topic]] = value
+        self.passive_topics = passive
         self.advance(commands, min(self.substeps, self.plant.steps - self.plant.k))
 
     # --- end of run -------------------------------------------------------------------------
