@@ -20,7 +20,7 @@ ROUND_TRIPS = 3000
 #: the offline runs measured: label → (scenario, controller replacing the scenario's, or None)
 OFFLINE_RUNS = {
     'ride + LQR (thesis bump)': ('bump_80kmh', 'lqr'),
-    'handling (dry lane change, outage)': ('dry_lane_change_30ms_outage', None),
+    'handling + RSMC + FDD (dry lane change, outage)': ('dry_lane_change_30ms_outage', None),
     'full + passive (ISO 3888-1 over ISO road)': ('full_iso3888_rough_80kmh', None),
 }
 
