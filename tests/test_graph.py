@@ -248,6 +248,35 @@ def test_rsmc_with_fdd_through_the_graph_equals_offline(tmp_path):
     assert all(s.torque[3] == 0.0 for s in graph if s.t > 1.5005)
 
 
+def test_whole_graph_on_the_full_car_equals_offline(tmp_path):
+    """Every node at once, from the scenario alone: the full car on a rough road in the lane
+    change with the rear-right outage, under suspension_lqr_node, yaw_smc_node (rsmc), fdd_node
+    and recorder_node. Ride and handling states and both commands equal the offline runner's to
+    1e-9; the recording is complete; the FDD flags rr; nothing is left running."""
+    from chassis_lab.core import simulate
+    from chassis_lab.tools.analysis import load_run
+    from chassis_lab.tools.launcher import run_graph
+    from chassis_lab.tools.offline import offline_setup
+    scenario = Scenario(SCENARIOS / 'full_graph_iso3888_rough_outage.yaml', ['duration=4.0'])
+    out = tmp_path / 'whole'
+    graph, metrics, info = run_graph(scenario, domain_id=int(domain()), progress=False,
+                                     out_dir=out)
+    plant, laws, observers = offline_setup(scenario)
+    assert sorted(laws) == ['suspension', 'torque'] and list(observers) == ['faults']
+    offline = simulate.run(plant, laws, observers=observers)
+    assert [s.stamp_ns for s in graph] == [s.stamp_ns for s in offline]
+    for field in ('x', 'u', 'h', 'torque'):
+        assert max(np.max(np.abs(getattr(g, field) - getattr(o, field)))
+                   for g, o in zip(graph, offline)) <= 1e-9, field
+    assert info['recording']['missing_states'] == 0 and not info['recording']['dropped']
+    assert observers['faults'].verdict.failed == ('rr',)
+    statuses = load_run(info['recording']['path']).statuses
+    assert statuses['fdd_node/rr'].message.startswith('torque actuator failed since 2.9')
+    assert all(s.torque[3] == 0.0 for s in graph if s.t > 2.5005)
+    assert {'heave_acc_rms', 'roll_acc_rms', 'beta_peak', 'cones_hit'} <= set(metrics)
+    assert not processes_mentioning(str(out))
+
+
 def test_yaw_and_fdd_nodes_survive_a_plant_restart(tmp_path):
     """Two plant runs against the same yaw_smc_node (rsmc) and fdd_node processes: both nodes
     start afresh when time goes back, so the second run equals the first bit for bit."""
