@@ -1,7 +1,6 @@
 """What every controller node does: answer each vehicle/state with its law's command, stamped
 with the state's stamp, and report the law and its clipping on diagnostics."""
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -9,7 +8,7 @@ from .. import msgs_util as mu
 from ..config import load_vehicle
 from ..core.timing import SimTimeSchedule
 from .ros_params import declare_and_validate
-from .runtime import decoded
+from .runtime import LeanNode, decoded
 
 COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 # Deep enough that a replayed recording (open loop, 1 kHz) survives a second of this node being
@@ -17,7 +16,7 @@ COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
-class ControllerNode(Node):
+class ControllerNode(LeanNode):
     """A node named ``name`` with parameters ``schema`` whose law ``build(values, vehicle)``
     answers on ``topic``; ``limit`` names its saturation parameter."""
 

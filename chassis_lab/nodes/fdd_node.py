@@ -5,7 +5,6 @@ residual, since when) at its diagnostics rate and at once when a verdict changes
 from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -16,7 +15,7 @@ from ..core.fdd import build_fdd, wheel_statuses
 from ..core.params import ParameterError
 from ..core.timing import SimTimeSchedule
 from .ros_params import declare_and_validate
-from .runtime import decoded, spin_until_shutdown, start_node
+from .runtime import LeanNode, decoded, spin_until_shutdown, start_node
 
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: real time (``command_wait`` false): states waiting for a command beyond which the FDD goes on
@@ -24,7 +23,7 @@ QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 BACKLOG = 50
 
 
-class FddNode(Node):
+class FddNode(LeanNode):
 
     def __init__(self):
         super().__init__(FDD_NODE)

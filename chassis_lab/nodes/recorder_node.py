@@ -6,7 +6,6 @@ diagnostics while it runs and to the log and the file when it stops (SIGINT or S
 """
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.node import Node
 from diagnostic_msgs.msg import DiagnosticArray
 
 from .. import msgs_util as mu
@@ -15,10 +14,10 @@ from ..bag.recorder import RECORDER_NODE, RECORDER_PARAMS, RecordingSession, def
 from ..bag.topics import TopicFilter
 from ..core.params import ParameterError, comma_list
 from .ros_params import declare_and_validate
-from .runtime import spin_until_shutdown, start_node
+from .runtime import LeanNode, spin_until_shutdown, start_node
 
 
-class RecorderNode(Node):
+class RecorderNode(LeanNode):
 
     def __init__(self):
         super().__init__(RECORDER_NODE)
@@ -61,7 +60,8 @@ class RecorderNode(Node):
                 self._skip(topic, str(e))
                 continue
             events = SubscriptionEventCallbacks(
-                message_lost=lambda info, t=topic: self.session.lost(t, info.total_count_change))
+                message_lost=lambda info, t=topic: self.session.lost(t, info.total_count_change),
+                use_default_callbacks=False)
             self.create_subscription(cls, topic, lambda data, t=topic: self.on_message(t, data),
                                      request_for(offers, self.values['queue_depth']), raw=True,
                                      event_callbacks=events)

@@ -8,9 +8,29 @@ import signal
 import sys
 
 import rclpy
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
 
 from .. import msgs_util as mu
+
+
+class LeanNode(Node):
+    """A Node whose publishers and subscriptions have no QoS event handlers unless given some.
+
+    rclpy gives each publisher and subscription two by default (they log an incompatible QoS
+    offer or type), and the executor adds every one of them to its wait set at each wait: in
+    a lockstep step that waits a few times, with ten publishers, that is most of a node's
+    CPU. Our nodes' QoS pairs are fixed and tested; ``ros2 topic info -v`` shows the offers.
+    """
+
+    def create_publisher(self, *args, event_callbacks=None, **kwargs):
+        events = event_callbacks or PublisherEventCallbacks(use_default_callbacks=False)
+        return super().create_publisher(*args, event_callbacks=events, **kwargs)
+
+    def create_subscription(self, *args, event_callbacks=None, **kwargs):
+        events = event_callbacks or SubscriptionEventCallbacks(use_default_callbacks=False)
+        return super().create_subscription(*args, event_callbacks=events, **kwargs)
 
 
 #: set by the launcher to its process id in each node it starts (tools.graph.NodeProcesses)
