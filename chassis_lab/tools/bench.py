@@ -17,12 +17,24 @@ from .offline import offline_setup
 ROUND_TRIPS = 3000
 
 
-#: the offline runs measured: label → (scenario, controller replacing the scenario's, or None)
+#: the offline runs measured: label → (scenario, controller replacing the scenario's or None,
+#: target real-time factor or None)
 OFFLINE_RUNS = {
-    'ride + LQR (thesis bump)': ('bump_80kmh', 'lqr'),
-    'handling + RSMC + FDD (dry lane change, outage)': ('dry_lane_change_30ms_outage', None),
-    'full + passive (ISO 3888-1 over ISO road)': ('full_iso3888_rough_80kmh', None),
+    'ride + LQR (thesis bump)': ('bump_80kmh', 'lqr', 1000.0),
+    'handling + RSMC + FDD (dry lane change, outage)': ('dry_lane_change_30ms_outage', None, None),
+    'full + passive (ISO 3888-1 over ISO road)': ('full_iso3888_rough_80kmh', None, 50.0),
+    'full + LQR + RSMC + FDD (whole graph scenario)': ('full_graph_iso3888_rough_outage', None, 50.0),
 }
+#: lockstep targets, recorded, real-time factor: the ride graph (plant + LQR), the whole graph
+LOCKSTEP_TARGETS = {'ride': 2.0, 'whole': 1.0}
+WHOLE_GRAPH = 'full_graph_iso3888_rough_outage'
+
+
+def _target(value, target, unit='x'):
+    """'  target >= T: met' or '... not met' beside a figure."""
+    if target is None:
+        return ''
+    return f'   target >= {target:g}{unit}: {"met" if value >= target else "NOT met"}'
 
 
 def offline_rtf(scenario_name, duration, controller=None):
@@ -39,18 +51,20 @@ def offline_rtf(scenario_name, duration, controller=None):
             'real_time_factor': duration / wall, 'steps_per_s': plant.steps / wall}
 
 
-def graph_run(duration, mode, rate=None, record=False):
-    """One graph run of the LQR bump; the launcher's figures and the plant's own timing; with
-    ``record``, also the recording's size and how fast analysis reads it back."""
+def graph_run(duration, mode, rate=None, record=False, whole=False):
+    """One graph run of the LQR bump (or, ``whole``, of the whole graph's scenario under its own
+    controllers); the launcher's figures and the plant's own timing; with ``record``, also the
+    recording's size and how fast analysis reads it back."""
     from .launcher import run_graph
-    overrides = [f'duration={duration}', 'road.bump.start=5.0']
+    overrides = [f'duration={duration}'] + ([] if whole else ['road.bump.start=5.0'])
     if rate:
         overrides.append(f'realtime_rate={rate}')
-    scenario = Scenario(config_dir() / 'scenarios' / 'bump_80kmh.yaml', overrides)
+    name = WHOLE_GRAPH if whole else 'bump_80kmh'
+    scenario = Scenario(config_dir() / 'scenarios' / f'{name}.yaml', overrides)
     recording = {}
     with tempfile.TemporaryDirectory() as out:
-        _, _, info = run_graph(scenario, 'lqr', mode=mode, out_dir=out, progress=False, stats=True,
-                               record=record)
+        _, _, info = run_graph(scenario, None if whole else 'lqr', mode=mode, out_dir=out,
+                               progress=False, stats=True, record=record)
         if record:
             from .analysis import load_run
             path = Path(info['recording']['path'])
@@ -150,36 +164,50 @@ def main(args):
     """Run every measurement and print a summary (or JSON)."""
     results = {'machine': {'cpus': os.cpu_count()}}
     results['offline'] = {}
-    for label, (name, controller) in OFFLINE_RUNS.items():
+    for label, (name, controller, target) in OFFLINE_RUNS.items():
         _say(f'offline core, {label} ...')
-        results['offline'][label] = offline_rtf(name, 30.0 if controller else 7.0, controller)
+        results['offline'][label] = dict(offline_rtf(name, 30.0 if controller else 7.0, controller),
+                                         target=target)
     _say('bare rclpy round trip between two processes ...')
     results['rclpy_round_trip'] = round_trip_rate()
     _say(f'lockstep graph, 1 ms step, {args.duration:g} s simulated ...')
     results['lockstep_1ms'] = graph_run(args.duration, 'lockstep')
     _say(f'lockstep graph, 1 ms step, recorded, {args.duration:g} s simulated ...')
     results['lockstep_1ms_recorded'] = graph_run(args.duration, 'lockstep', record=True)
+    _say(f'whole graph (plant, LQR, RSMC, FDD, recorder) in lockstep, {args.duration:g} s ...')
+    results['whole_graph_lockstep_recorded'] = graph_run(args.duration, 'lockstep', record=True,
+                                                         whole=True)
     for rate in (500, 1000):
         _say(f'real-time plant at {rate} Hz, {args.duration:g} s ...')
         results[f'realtime_{rate}hz'] = graph_run(args.duration, 'realtime', rate)
     lock, rt = results['lockstep_1ms'], results['rclpy_round_trip']
     results['lockstep_vs_round_trip'] = lock['steps_per_s'] / rt['round_trips_per_s']
+    for key in ('lockstep_1ms_recorded', 'whole_graph_lockstep_recorded'):
+        results[key]['vs_round_trip'] = results[key]['steps_per_s'] / rt['round_trips_per_s']
     if args.json:
         print(json.dumps(results, indent=1))
         return
     for label, off in results['offline'].items():
-        print(f"offline {label + ':':42s} {off['real_time_factor']:7.1f}x real time "
-              f"({off['steps_per_s']:.0f} steps/s)")
+        print(f"offline {label + ':':50s} {off['real_time_factor']:7.1f}x real time "
+              f"({off['steps_per_s']:.0f} steps/s){_target(off['real_time_factor'], off['target'])}")
     print(f"rclpy round trip:    {rt['round_trips_per_s']:8.0f} /s between two processes")
     print(f"lockstep graph 1 ms: {lock['real_time_factor']:8.2f}x real time ({lock['steps_per_s']:.0f} "
           f"steps/s = {results['lockstep_vs_round_trip']:.2f} of the bare round-trip rate)")
     print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in lock['cpu_percent'].items()))
     recd = results['lockstep_1ms_recorded']
     rec = recd['recording']
-    print(f"  ... and recorded:  {recd['real_time_factor']:8.2f}x real time; "
+    print(f"  ... and recorded:  {recd['real_time_factor']:8.2f}x real time "
+          f"({recd['vs_round_trip']:.2f} of the round-trip rate); "
           f"{rec['bytes_per_sim_s'] / 1e6:.2f} MB per simulated s, {rec['messages']} messages, "
-          f"{rec['missing_states']} states missing, drops {rec['dropped'] or 'none'}")
+          f"{rec['missing_states']} states missing, drops {rec['dropped'] or 'none'}"
+          f"{_target(recd['real_time_factor'], LOCKSTEP_TARGETS['ride'])}")
     print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in recd['cpu_percent'].items()))
+    whole = results['whole_graph_lockstep_recorded']
+    print(f"whole graph, recorded: {whole['real_time_factor']:6.2f}x real time "
+          f"({whole['vs_round_trip']:.2f} of the round-trip rate), "
+          f"{whole['recording']['missing_states']} states missing"
+          f"{_target(whole['real_time_factor'], LOCKSTEP_TARGETS['whole'])}")
+    print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in whole['cpu_percent'].items()))
     print(f"analysis read-back:  {rec['analysis_messages_per_s']:8.0f} messages/s "
           f"({rec['analysis_s']:.2f} s for the recording above)")
     for rate in (500, 1000):
@@ -188,6 +216,11 @@ def main(args):
               f"{r.get('jitter_p50_us', 0):6.0f} us p99 {r.get('jitter_p99_us', 0):6.0f} us max "
               f"{r.get('jitter_max_us', 0):6.0f} us, missed {r.get('missed_periods', 0)} periods, "
               f"command timeouts {r.get('timeouts', 0)}")
+        if rate == 1000:   # the ride graph; issue target: p99 <= 0.3 ms, < 0.1 % missed
+            missed = r.get('missed_periods', 0) / max(args.duration * rate, 1.0)
+            met = r.get('jitter_p99_us', 1e9) <= 300.0 and missed < 1e-3
+            print(f"                     target p99 <= 300 us and < 0.1 % missed "
+                  f"({100 * missed:.2f} %): {'met' if met else 'NOT met'}")
         print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in r['cpu_percent'].items()))
 
 
