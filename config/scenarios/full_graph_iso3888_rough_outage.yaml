@@ -5,6 +5,11 @@
 # suspension_lqr_node (LQR active suspension), yaw_smc_node (reliable SMC) and fdd_node (fault
 # detection on the wheel-speed residuals, whose verdict RSMC uses), with recorder_node.
 # Without the fault and without controllers: full_iso3888_rough_80kmh.yaml.
+# What it shows (chassis-lab offline of this file, the graph gives the same): the FDD flags rr at
+# 2.88 s and RSMC takes the wheel out; side slip stays small (peak 0.040 rad), but yaw control
+# follows the path worse than the driver alone (15 cones hit, 9 with --controller none): the
+# thesis' reference, designed on the handling car's static loads, does not match a pure-pursuit
+# driver on a rolling, load-transferring car (docs/results_dyc.md, ISO 3888-1 section).
 chassis_lab:
   ros__parameters:
     description: "whole graph: full car, ISO 3888-1 at 80 km/h on ISO class C, LQR + RSMC + FDD, rear-right outage at 2.5 s"
