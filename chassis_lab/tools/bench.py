@@ -51,6 +51,32 @@ def offline_rtf(scenario_name, duration, controller=None):
             'real_time_factor': duration / wall, 'steps_per_s': plant.steps / wall}
 
 
+#: offline peak-memory runs: scenario, simulated durations (s)
+MEMORY_RUN = ('iso_c_80kmh', (10.0, 40.0))
+_MEMORY_SCRIPT = """
+import resource, sys
+from chassis_lab.config import Scenario, config_dir
+from chassis_lab.tools.offline import run_offline
+path = config_dir() / 'scenarios' / (sys.argv[1] + '.yaml')
+plant, snapshots = run_offline(Scenario(path, ['duration=' + sys.argv[2]]))
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+"""
+
+
+def offline_memory():
+    """Peak resident memory (bytes) of an offline run in a fresh process for each duration of
+    :data:`MEMORY_RUN`, and the growth per simulated step between the two."""
+    name, durations = MEMORY_RUN
+    peaks = {}
+    for duration in durations:
+        out = subprocess.run([sys.executable, '-c', _MEMORY_SCRIPT, name, str(duration)],
+                             capture_output=True, text=True, check=True)
+        peaks[duration] = int(out.stdout.split()[-1])
+    (d0, p0), (d1, p1) = sorted(peaks.items())
+    return {'scenario': name, 'peak_bytes': {str(d): p for d, p in peaks.items()},
+            'bytes_per_step': (p1 - p0) / ((d1 - d0) / 1e-3)}
+
+
 def graph_run(duration, mode, rate=None, record=False, whole=False):
     """One graph run of the LQR bump (or, ``whole``, of the whole graph's scenario under its own
     controllers); the launcher's figures and the plant's own timing; with ``record``, also the
@@ -168,6 +194,8 @@ def main(args):
         _say(f'offline core, {label} ...')
         results['offline'][label] = dict(offline_rtf(name, 30.0 if controller else 7.0, controller),
                                          target=target)
+    _say(f'offline peak memory, {MEMORY_RUN[0]} for {" and ".join(f"{d:g}" for d in MEMORY_RUN[1])} s ...')
+    results['offline_memory'] = offline_memory()
     _say('bare rclpy round trip between two processes ...')
     results['rclpy_round_trip'] = round_trip_rate()
     _say(f'lockstep graph, 1 ms step, {args.duration:g} s simulated ...')
@@ -190,6 +218,10 @@ def main(args):
     for label, off in results['offline'].items():
         print(f"offline {label + ':':50s} {off['real_time_factor']:7.1f}x real time "
               f"({off['steps_per_s']:.0f} steps/s){_target(off['real_time_factor'], off['target'])}")
+    mem = results['offline_memory']
+    print(f"offline peak memory ({mem['scenario']}): " + ', '.join(
+        f"{float(d):g} s: {p / 1e6:.0f} MB" for d, p in mem['peak_bytes'].items())
+        + f"; {mem['bytes_per_step']:.0f} bytes per 1 ms step (target: not growing with the run)")
     print(f"rclpy round trip:    {rt['round_trips_per_s']:8.0f} /s between two processes")
     print(f"lockstep graph 1 ms: {lock['real_time_factor']:8.2f}x real time ({lock['steps_per_s']:.0f} "
           f"steps/s = {results['lockstep_vs_round_trip']:.2f} of the bare round-trip rate)")
