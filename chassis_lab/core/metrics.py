@@ -39,10 +39,15 @@ class Trajectory:
 
     @classmethod
     def from_snapshots(cls, snapshots):
-        """Stack snapshots (in step order) into arrays."""
-        def stack(field):
-            values = [getattr(s, field) for s in snapshots]
-            return None if values[0] is None else np.array(values)
+        """Stack snapshots (in step order, a sequence or a ``plant.SnapshotLog``) into arrays."""
+        if hasattr(snapshots, 'column'):     # a SnapshotLog: its columns, copied
+            def stack(field):
+                column = snapshots.column(field)
+                return None if column is None else np.array(column)
+        else:
+            def stack(field):
+                values = [getattr(s, field) for s in snapshots]
+                return None if values[0] is None else np.array(values)
         parts = ('x', 'u', 'h', 'torque') + (('steer',) if snapshots[0].h is not None else ())
         return cls(t=stack('t'), road=stack('road'), road_rate=stack('road_rate'),
                    tyre_load=stack('tyre_load'), mu=stack('mu'), distance=stack('distance'),

@@ -39,7 +39,8 @@ these are held over the step. The handling tyres see the ride model's normal loa
 distance travelled, for the road under the wheels, is integrated from the speed (trapezoidal).
 The two parts exchange these once per step: a first-order splitting of the coupled car.
 """
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
 import math
 
 import numpy as np
@@ -81,6 +82,89 @@ class Snapshot:
     def t(self):
         """Simulation time, s."""
         return self.stamp_ns * 1e-9
+
+
+_SNAPSHOT_FIELDS = tuple(f.name for f in fields(Snapshot))
+
+
+class SnapshotLog(Sequence):
+    """The snapshots of a run kept as rows of arrays, one array per :class:`Snapshot` field:
+    about 60 numbers a step (under 0.5 kB for the full car) instead of a Snapshot object with a
+    dozen small arrays (about 1.5 kB). ``append`` copies a snapshot's values into the next row;
+    indexing (or iterating, or slicing) gives back Snapshots whose arrays are views of the rows
+    (read-only); :meth:`column` gives one field over the run. ``capacity`` is the number of rows
+    allocated at first; more are added (doubling) when needed.
+    """
+
+    def __init__(self, capacity=1024):
+        self._capacity = max(int(capacity), 1)
+        self._n = 0
+        self._columns = None      # field → array, for the fields the run has
+        self._absent = ()         # fields that are None in every snapshot of the run
+
+    def _allocate(self, snap):
+        self._columns, absent = {}, []
+        for name in _SNAPSHOT_FIELDS:
+            value = getattr(snap, name)
+            if value is None:
+                absent.append(name)
+                continue
+            shape = np.shape(value)
+            dtype = np.int64 if name in ('step', 'stamp_ns') else float
+            self._columns[name] = np.empty((self._capacity,) + shape, dtype=dtype)
+        self._absent = tuple(absent)
+
+    def append(self, snap):
+        """Copy ``snap``'s values into the next row."""
+        if self._columns is None:
+            self._allocate(snap)
+        elif self._n == self._capacity:
+            self._capacity *= 2
+            for name, column in self._columns.items():
+                grown = np.empty((self._capacity,) + column.shape[1:], dtype=column.dtype)
+                grown[:self._n] = column[:self._n]
+                self._columns[name] = grown
+        k = self._n
+        for name, column in self._columns.items():
+            column[k] = getattr(snap, name)
+        self._n += 1
+
+    def __len__(self):
+        return self._n
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return [self[i] for i in range(*k.indices(self._n))]
+        if k < 0:
+            k += self._n
+        if not 0 <= k < self._n:
+            raise IndexError('snapshot index out of range')
+        values = {}
+        for name, column in self._columns.items():
+            row = column[k]
+            if row.ndim:
+                row = row.view()
+                row.flags.writeable = False
+                values[name] = row
+            else:
+                values[name] = row.item()
+        return Snapshot(**values, **dict.fromkeys(self._absent))
+
+    def column(self, name):
+        """The field ``name`` over the logged snapshots (N, ...), or None if the run has no such
+        part; a view, read-only."""
+        if name == 't':
+            return self.column('stamp_ns') * 1e-9
+        if name in self._absent:
+            return None
+        view = self._columns[name][:self._n].view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def nbytes(self):
+        """Bytes held by the log's arrays (allocated rows included)."""
+        return sum(c.nbytes for c in self._columns.values()) if self._columns else 0
 
 
 class RideDynamics:

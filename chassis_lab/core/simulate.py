@@ -5,6 +5,7 @@ commands over [t_k, t_k+1). A lockstep graph run performs exactly these operatio
 order, so the two agree to the last bit.
 """
 from .metrics import Trajectory
+from .plant import SnapshotLog
 
 
 def run(plant, laws=None, progress=None, observers=None):
@@ -16,7 +17,8 @@ def run(plant, laws=None, progress=None, observers=None):
     ``inputs`` gets that observer's output of the previous step as a keyword argument, as the
     graph delivers it (the yaw controller uses the FDD's verdict for step k−1).
 
-    Returns the list of snapshots, one per step including the final instant.
+    Returns the snapshots, one per step including the final instant, as a
+    :class:`~chassis_lab.core.plant.SnapshotLog` (a sequence of Snapshots kept as arrays).
     ``progress(k, steps)`` is called every 1000 steps when given.
     """
     laws, observers = laws or {}, observers or {}
@@ -27,16 +29,18 @@ def run(plant, laws=None, progress=None, observers=None):
     for part in (*laws.values(), *observers.values()):
         if hasattr(part, 'reset'):
             part.reset()
-    snapshots = [plant.snapshot()]
+    snapshots = SnapshotLog(plant.steps + 1)
+    snap = plant.snapshot()
+    snapshots.append(snap)
     commands, outputs = {}, {}
     while not plant.finished:
-        snap = snapshots[-1]
         current = {name: o.update(snap, commands) for name, o in observers.items()}
         commands = {kind: law.command(snap, **{n: outputs.get(n) for n in getattr(law, 'inputs', ())})
                     for kind, law in laws.items()}
         outputs = current
         plant.step(commands)
-        snapshots.append(plant.snapshot())
+        snap = plant.snapshot()
+        snapshots.append(snap)
         if progress is not None and plant.k % 1000 == 0:
             progress(plant.k, plant.steps)
     return snapshots
