@@ -94,6 +94,8 @@ def graph_run(duration, mode, rate=None, record=False, whole=False):
         if record:
             from .analysis import load_run
             path = Path(info['recording']['path'])
+            if mode == 'realtime':
+                recording['latency'] = command_latency(path, 'suspension/force_cmd')
             start = time.perf_counter()
             recorded = load_run(path)
             metrics = recorded.metrics    # decoding and metrics, as chassis-lab analyze does them
@@ -119,6 +121,21 @@ def graph_run(duration, mode, rate=None, record=False, whole=False):
         if key in plant:
             result[key] = plant[key]
     return result
+
+
+def command_latency(path, command_topic):
+    """State→command latency from a recording: when the recorder received each command minus
+    when it received the state stamped the same (both on the recorder's wall clock)."""
+    from ..bag.reader import open_recording
+    from ..core.timing import latency_stats
+    rec = open_recording(path)
+
+    def received(topic):
+        out = {}
+        for log_ns, msg in rec.decoded(topic):
+            out.setdefault(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, log_ns)
+        return out
+    return latency_stats(received('vehicle/state'), received(command_topic))
 
 
 def round_trip_rate():
@@ -206,8 +223,9 @@ def main(args):
     results['whole_graph_lockstep_recorded'] = graph_run(args.duration, 'lockstep', record=True,
                                                          whole=True)
     for rate in (500, 1000):
-        _say(f'real-time plant at {rate} Hz, {args.duration:g} s ...')
-        results[f'realtime_{rate}hz'] = graph_run(args.duration, 'realtime', rate)
+        _say(f'real-time plant at {rate} Hz, {args.duration:g} s{", recorded" if rate == 1000 else ""} ...')
+        results[f'realtime_{rate}hz'] = graph_run(args.duration, 'realtime', rate,
+                                                  record=rate == 1000)
     lock, rt = results['lockstep_1ms'], results['rclpy_round_trip']
     results['lockstep_vs_round_trip'] = lock['steps_per_s'] / rt['round_trips_per_s']
     for key in ('lockstep_1ms_recorded', 'whole_graph_lockstep_recorded'):
@@ -253,6 +271,12 @@ def main(args):
             met = r.get('jitter_p99_us', 1e9) <= 300.0 and missed < 1e-3
             print(f"                     target p99 <= 300 us and < 0.1 % missed "
                   f"({100 * missed:.2f} %): {'met' if met else 'NOT met'}")
+            lat = r['recording']['latency']
+            print(f"                     state -> command latency (recorded) p50 "
+                  f"{lat.get('latency_p50_us', 0):.0f} us p99 {lat.get('latency_p99_us', 0):.0f} us "
+                  f"max {lat.get('latency_max_us', 0):.0f} us, {lat['unanswered']} states unanswered; "
+                  f"target p99 <= 1500 us: "
+                  f"{'met' if lat.get('latency_p99_us', 1e9) <= 1500.0 else 'NOT met'}")
         print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in r['cpu_percent'].items()))
 
 
