@@ -419,7 +419,8 @@ def display_messages(plant, snap):
     body_acc, planar = None, (0.0, 0.0)
     if snap.x is not None:
         model = plant.model
-        body_acc = model.body_accelerations(snap.x, snap.u, snap.road)
+        body_acc = model.body_accelerations(snap.x, snap.u, snap.road,
+                                            getattr(plant, 'body_moment', None))
         out['vehicle/suspension'] = corner_joint_msg(
             snap.stamp_ns, model.deflection(snap.x), model.deflection_rate(snap.x),
             model.suspension_forces(snap.x, snap.u))

@@ -106,3 +106,35 @@ def test_a_bump_under_a_wheel_changes_its_grip():
     on_bump = (t > 40 / 20) & (t < (40 + 2 * 0.5 + 1.0) / 20 + 0.05)
     assert loads[on_bump].max() > 1.2 * loads[t < 1.9].mean()
     assert np.corrcoef(loads[on_bump], fy[on_bump])[0, 1] > 0.9
+
+
+def test_full_car_body_accelerations_include_the_load_transfer_moments():
+    """The metrics' body accelerations of a full car equal the change of the body velocities the
+    plant integrated (finite differences over each step, independent of the acceleration
+    formula): with the load-transfer roll and pitch moments the springs answer; without them the
+    roll acceleration of a lane change is off by more than its own size."""
+    from chassis_lab.core.metrics import Trajectory
+    from chassis_lab.core.plant import load_transfer_moments
+    from chassis_lab.core.ride import N_DOF
+    from chassis_lab.core.scenario import recorded_values, run_metrics, slip_options
+    scenario = Scenario(SCENARIOS / 'full_iso3888_rough_80kmh.yaml',
+                        ['duration=4', 'ride.tyre_contact=linear', 'ride.end_stops=false'])
+    plant = build_plant(scenario.plant, scenario.vehicle)
+    traj = Trajectory.from_snapshots(simulate.run(plant))
+    v = scenario.vehicle
+    moment = load_transfer_moments(v.ride, v.coupling, v.handling,
+                                   slip_options(recorded_values(scenario.plant)), traj)
+    assert np.all(moment[0] == 0.0) and np.max(np.abs(moment[:, 0])) > 1000.0   # N·m
+    measured = np.diff(traj.x[:, N_DOF:N_DOF + 3], axis=0) / plant.dt
+    rms = np.sqrt(np.mean(measured ** 2, axis=0))
+    for with_moment, bound in ((True, 0.02), (False, None)):
+        acc = plant.model.body_accelerations(traj.x, traj.u, traj.road,
+                                             moment if with_moment else None)
+        error = np.sqrt(np.mean((measured - 0.5 * (acc[:-1] + acc[1:])) ** 2, axis=0))
+        if with_moment:
+            assert np.all(error < bound * rms), (error, rms)
+        else:
+            assert error[1] > rms[1]                       # roll
+    metrics = run_metrics(scenario.plant, v, simulate.run(plant))
+    acc = plant.model.body_accelerations(traj.x, traj.u, traj.road, moment)
+    assert metrics['roll_acc_rms'] == pytest.approx(np.sqrt(np.mean(acc[:, 1] ** 2)), rel=1e-12)

@@ -36,6 +36,9 @@ class Trajectory:
     h: np.ndarray = None       #: (N, 10) handling state
     torque: np.ndarray = None  #: (N, 4) applied wheel torque, N·m
     steer: np.ndarray = None   #: (N,) rad
+    #: (N, 2) roll and pitch moments on the body from a full car's load transfer, N·m
+    #: (``plant.load_transfer_moments``; None: none, or not known)
+    body_moment: np.ndarray = None
 
     @classmethod
     def from_snapshots(cls, snapshots):
@@ -153,7 +156,7 @@ def event_window(traj, settle=EVENT_SETTLE):
 
 
 def _whole_run(model, traj):
-    acc = model.body_accelerations(traj.x, traj.u, traj.road)
+    acc = model.body_accelerations(traj.x, traj.u, traj.road, traj.body_moment)
     dynamic = traj.tyre_load - model.static_wheel_loads()
     off = traj.tyre_load <= 0.0
     period = float(traj.t[1] - traj.t[0]) if len(traj.t) > 1 else 0.0

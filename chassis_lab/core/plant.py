@@ -542,6 +542,8 @@ class FullPlant(HandlingPlant):
     def reset(self):
         self.x = np.zeros(self.model.A.shape[0])
         self.road_height, self.road_rate = self._road_at(0.0, self.initial_speed)
+        #: roll and pitch moments of the load transfer applied over the last step, N·m
+        self.body_moment = np.zeros(2)
         super().reset()
 
     def _road_at(self, distance, speed):
@@ -564,6 +566,7 @@ class FullPlant(HandlingPlant):
     def _advance(self, applied):
         a_x, a_y = self.handling.accelerations(self.h, self.steer, self.tyre_load, self.mu)
         coupling = self._transfer @ np.array([a_x, a_y])
+        self.body_moment = coupling[:2]
         s0, w0 = self.distance, self.road_height
         self._advance_handling(applied['torque'])
         self.road_height, self.road_rate = self._road_at(self.distance, float(self.h[hm.VX]))
@@ -578,6 +581,20 @@ class FullPlant(HandlingPlant):
     def _check(self, t):
         self.ride.check(self.x, self.bounds[:2], t)
         super()._check(t)
+
+
+def load_transfer_moments(ride, coupling, handling, slip, traj):
+    """(N, 2) roll and pitch moments (N·m) the full car's load transfer applied to the body until
+    each sample of a trajectory (``metrics.Trajectory`` with ``h``, ``steer``, ``tyre_load``,
+    ``mu``): those of the step before, from the body accelerations at its start, as
+    :class:`FullPlant` computes them; 0 at the first sample (as u is)."""
+    dynamics = handling_dynamics(handling, slip)
+    a = np.array([dynamics.accelerations(h, float(d), fz, mu) for h, d, fz, mu
+                  in zip(traj.h[:-1], traj.steer[:-1], traj.tyre_load[:-1], traj.mu[:-1])])
+    moments = np.zeros((len(traj.h), 2))
+    if len(a):
+        moments[1:] = a.reshape(-1, 2) @ _load_transfer(ride, coupling, handling)[:2].T
+    return moments
 
 
 def _load_transfer(ride, coupling, handling):

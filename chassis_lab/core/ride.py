@@ -256,13 +256,20 @@ class RideModel:
             lift = np.zeros_like(stops)
         return stops, lift
 
-    def body_accelerations(self, x, u, z_r):
+    def body_accelerations(self, x, u, z_r, body_moment=None):
         """[z̈_c, θ̈, φ̈] = rows 8–10 of A x + B (u + stop forces) + F z_r, for one sample or
-        (N, ·) arrays (the tyre correction acts on the wheels only)."""
+        (N, ·) arrays (the tyre correction acts on the wheels only); ``body_moment`` (2 or
+        (N, 2), N·m) adds the roll and pitch moments a full car's load transfer puts on the body
+        (``plant.load_transfer_moments``), which the springs answer."""
         rows = BODY_ACC_ROWS
         force = np.asarray(u) + self.stop_forces(x)
-        return (np.asarray(x) @ self.A[rows].T + force @ self.B[rows].T
-                + np.asarray(z_r) @ self.F[rows].T)
+        acc = (np.asarray(x) @ self.A[rows].T + force @ self.B[rows].T
+               + np.asarray(z_r) @ self.F[rows].T)
+        if body_moment is not None:
+            p = self.params
+            acc = acc + np.asarray(body_moment) @ np.array([[0.0, 1.0 / p.I_x, 0.0],
+                                                            [0.0, 0.0, 1.0 / p.I_y]])
+        return acc
 
 
 def geometry_matrix(p):

@@ -1,5 +1,6 @@
 """The plant's parameters (one schema for plant_node and the offline runner) and how a validated
 set of them becomes a road, a driver, faults and a plant."""
+from dataclasses import replace
 import math
 
 from .controllers import (BETA_MAX_PARAM, COMMAND_KINDS, FORCE_LIMIT_PARAM, TORQUE_LIMIT_PARAM,
@@ -9,7 +10,7 @@ from .faults import Actuators, parse_faults
 from .metrics import Trajectory, handling_metrics, ride_metrics
 from .handling import KINEMATICS, SlipOptions
 from .params import Param, ParameterError, comma_list
-from .plant import FullPlant, HandlingPlant, RidePlant
+from .plant import FullPlant, HandlingPlant, RidePlant, load_transfer_moments
 from .ride import TYRE_CONTACTS, RideOptions, ride_model
 from . import road as roads
 from .tyre import COMBINED
@@ -273,5 +274,8 @@ def run_metrics(values, vehicle, snapshots):
                                     values['beta_max'], build_path(values, width),
                                     build_course(values, width), width))
     if traj.x is not None:
+        if traj.h is not None:        # the full car: the body also feels the load transfer
+            traj = replace(traj, body_moment=load_transfer_moments(
+                vehicle.ride, vehicle.coupling, vehicle.handling, slip_options(values), traj))
         out.update(ride_metrics(ride_model(vehicle.ride, ride_options(values)), traj))
     return out

@@ -6,6 +6,7 @@ import numpy as np
 
 from ..core import handling as hm
 from ..core.metrics import Trajectory
+from ..core.plant import load_transfer_moments
 from ..core.ride import CORNERS, ride_model
 
 #: a panel whose every curve stays below this is drawn as zero (rounding, not a signal)
@@ -22,6 +23,7 @@ class PlotContext:
     beta_max: float = None    #: the road's side-slip limit, rad
     course: object = None     #: drivers.LaneCourse of an ISO driver, or None
     path: object = None       #: drivers.Path of a path driver, or None
+    coupling: object = None   #: CouplingParams of a full car, or None
 
     @classmethod
     def of(cls, plant_values, vehicle):
@@ -34,11 +36,15 @@ class PlotContext:
                    handling=vehicle.handling if model != 'ride' else None,
                    slip=slip_options(values), beta_max=values['beta_max'],
                    course=build_course(values, vehicle.width) if model != 'ride' else None,
-                   path=build_path(values, vehicle.width) if model != 'ride' else None)
+                   path=build_path(values, vehicle.width) if model != 'ride' else None,
+                   coupling=vehicle.coupling if model == 'full' else None)
 
 
 def _body_acc(tr, c):
-    return c.ride.body_accelerations(tr.x, tr.u, tr.road)
+    moment = tr.body_moment
+    if moment is None and tr.h is not None and c.coupling is not None:
+        moment = load_transfer_moments(c.ride.params, c.coupling, c.handling, c.slip, tr)
+    return c.ride.body_accelerations(tr.x, tr.u, tr.road, moment)
 
 
 def _per_wheel(values):
