@@ -128,6 +128,41 @@ def test_nodes_end_when_the_launcher_is_killed(tmp_path):
     assert not processes_mentioning(str(out))
 
 
+def test_realtime_run_outlives_a_killed_controller_and_reports_passive_actuators(tmp_path):
+    """Real time: a controller killed mid-run does not end the run; the plant's actuators turn
+    passive after command_timeout, its diagnostics say so at level WARN naming the topic, the
+    launcher warns and finishes the run with its report."""
+    from chassis_lab.tools.analysis import load_run
+    out = tmp_path / 'rt'
+    proc = chassis_lab_process('run', BUMP, '--controller', 'lqr', '--mode', 'realtime', '--quiet',
+                               '--set', 'duration=6', '--set', 'plant_node:diagnostics_rate=10',
+                               '--domain-id', domain(), '--out', out, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    def node(module):
+        return [p for p in processes_mentioning(str(out))
+                if f'chassis_lab.nodes.{module}'.encode() in open(f'/proc/{p}/cmdline', 'rb').read()]
+    log = out / 'logs' / 'plant_node.log'
+    while time.monotonic() < deadline and not (log.exists() and 'run started' in log.read_text()):
+        time.sleep(0.1)
+    time.sleep(2.0)                                   # two seconds of controlled run
+    lqr = node('suspension_lqr_node')
+    assert len(lqr) == 1
+    os.kill(lqr[0], signal.SIGKILL)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert 'suspension_lqr_node exited with code -9' in err
+    info = json.loads((out / 'metrics.json').read_text())['run']
+    assert info['exited_during_run'] == {'suspension_lqr_node': -9}
+    run = load_run(out / 'recording.mcap')
+    final = run.statuses['plant_node']
+    assert final.message.startswith('finished') and final.level == ord(mu.LEVEL_WARN)
+    assert 'actuators passive: no command on suspension/force_cmd' in final.message
+    late = [s for s in run.snapshots if s.t > 5.0]
+    assert late and all(np.all(s.u == 0.0) for s in late)
+    assert not processes_mentioning(str(out))
+
+
 @pytest.mark.parametrize('override, words', [
     ('speed=-1', ["'speed'"]),
     ('suspension_lqr_node:lqr.w_r1=0', ['R must be positive definite']),

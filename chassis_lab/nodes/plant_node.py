@@ -24,7 +24,7 @@ from ..core.lockstep import LockstepGate
 from ..core.scenario import PLANT_NODE, PLANT_PARAMS, build_plant, required_commands, substeps
 from ..core.timing import SimTimeSchedule, period_stats
 from .ros_params import declare_and_validate
-from .runtime import LeanNode, start_node
+from .runtime import LeanNode, RCLError, interrupted, start_node
 
 # A short writer history keeps Fast DDS piggybacking heartbeats, so acknowledgements (and the
 # final wait for them) are prompt; subscribers buffer in their own, deeper, history.
@@ -88,6 +88,7 @@ class PlantNode(LeanNode):
         missing = self.incomplete()
         if not missing:
             self.startup_timer.cancel()
+            self.get_logger().info('graph complete: run started')
             self.run_started = time.monotonic()
             self.publish_step()
             if self.realtime:
@@ -288,7 +289,9 @@ def main(args=None):
     try:
         rclpy.spin_until_future_complete(node, node.done)
         code = node.done.result() if node.done.done() else 1
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException, RCLError) as e:
+        if not interrupted(e):
+            raise
         code = 130
     node.destroy_node()
     rclpy.try_shutdown()

@@ -10,6 +10,7 @@ import sys
 import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 
 from .. import msgs_util as mu
@@ -80,13 +81,26 @@ def decoded(node, decode, msg, topic):
         return None
 
 
+RCLError = _rclpy.RCLError
+
+
+def interrupted(error):
+    """True when ``error`` (raised out of spinning) is how a shutdown by SIGINT/SIGTERM shows:
+    KeyboardInterrupt, ExternalShutdownException, or an rclpy error of a callback that was
+    publishing as the context went down ("publisher's context is invalid")."""
+    if isinstance(error, (KeyboardInterrupt, ExternalShutdownException)):
+        return True
+    return isinstance(error, RCLError) and not rclpy.ok()
+
+
 def spin_until_shutdown(node, on_exit=None):
     """Spin ``node`` until SIGINT/SIGTERM or rclpy shutdown; call ``on_exit`` (also when spinning
     failed), destroy the node and shut rclpy down."""
     try:
         rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    except (KeyboardInterrupt, ExternalShutdownException, RCLError) as e:
+        if not interrupted(e):
+            raise
     finally:
         if on_exit is not None:
             on_exit()

@@ -95,14 +95,22 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         published = steps // (substeps(plant_values) if plant_values['mode'] == 'realtime' else 1) + 1
         started = time.monotonic()
         ticker = _Progress(scenario.plant['duration'], enabled=progress)
-        cpu, next_check = {}, 0.0
+        cpu, next_check, exited = {}, 0.0, {}
+        # In real time the plant outlives a node that dies (its actuators go passive after
+        # command_timeout, which it reports): the run goes on and says so. In lockstep the plant
+        # would wait for the dead node's answers: the run ends at once, with the node's log.
+        realtime = plant_values['mode'] == 'realtime'
         while plant.poll() is None:
             executor.spin_once(timeout_sec=0.05)
             now = time.monotonic()
             if now >= next_check:            # bookkeeping twice a second, not per message
                 next_check = now + 0.5
                 ticker.show(observer.received, published, now - started)
-                _check_exits(procs, 'during the run')
+                if realtime:
+                    _note_exits(procs, exited, observer.received * scenario.plant['duration']
+                                / max(published - 1, 1))
+                else:
+                    _check_exits(procs, 'during the run')
                 cpu.update({k: v for k, v in procs.cpu().items() if v is not None})
         drain_until = time.monotonic() + 3.0
         while observer.received < published and time.monotonic() < drain_until:
@@ -118,7 +126,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         if record:   # let the recorder take the last states before it is stopped
             _spin_until(executor, procs,
                         lambda: observer.recorder_received('/vehicle/state') >= observer.received,
-                        'the recorder to receive every state', timeout=5.0, fail=False)
+                        'the recorder to receive every state', timeout=5.0, fail=False,
+                        tolerate=exited)
     finally:
         procs.stop_all()
         # Destroy the observer explicitly: a shut-down context keeps its DDS reader alive, and a
@@ -130,7 +139,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
 
     metrics = run_metrics(scenario.plant, scenario.vehicle, snapshots)
     info = {'run_dir': str(out), 'domain_id': domain, 'wall_s': wall,
-            'real_time_factor': scenario.plant['duration'] / wall, 'cpu_s': cpu}
+            'real_time_factor': scenario.plant['duration'] / wall, 'cpu_s': cpu,
+            'exited_during_run': exited}
     if stats and stats_path.exists():
         info['plant'] = json.loads(stats_path.read_text())
     if record:
@@ -201,9 +211,9 @@ def _report_recording(path, label, states):
             'states': len(run.snapshots), 'missing_states': missing, 'dropped': dropped}
 
 
-def _spin_until(executor, procs, condition, what, timeout=15.0, fail=True):
-    """Spin the observer until ``condition()``; a node other than the plant that exits meanwhile
-    ends the run."""
+def _spin_until(executor, procs, condition, what, timeout=15.0, fail=True, tolerate=()):
+    """Spin the observer until ``condition()``; a node other than the plant (and those in
+    ``tolerate``) that exits meanwhile ends the run."""
     deadline = time.monotonic() + timeout
     while not condition():
         if time.monotonic() > deadline:
@@ -212,19 +222,31 @@ def _spin_until(executor, procs, condition, what, timeout=15.0, fail=True):
             print(f'warning: gave up waiting {timeout:g} s for {what}', file=sys.stderr)
             return
         executor.spin_once(timeout_sec=0.05)
-        _check_exits(procs, f'while waiting for {what}')
+        _check_exits(procs, f'while waiting for {what}', tolerate)
 
 
 def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def _check_exits(procs, when):
-    """A node other than the plant (whose exit is the end of the run) that exits ends the run
-    with its log."""
+def _check_exits(procs, when, tolerate=()):
+    """A node other than the plant (whose exit is the end of the run) and those in ``tolerate``
+    that exits ends the run with its log."""
     for name, code in procs.exited().items():
-        if name != PLANT_NODE:
+        if name != PLANT_NODE and name not in tolerate:
             raise RunError(f'{name} exited with code {code} {when}:\n' + procs.log_tail(name))
+
+
+def _note_exits(procs, exited, sim_t):
+    """Real time: warn once about each node other than the plant that has exited (about
+    ``sim_t`` s into the run); ``exited`` collects {name: return code}."""
+    for name, code in procs.exited().items():
+        if name != PLANT_NODE and name not in exited:
+            exited[name] = code
+            print(f'warning: {name} exited with code {code} about {sim_t:.1f} s into the run; '
+                  f'the plant goes on (a controller\'s actuators turn passive after '
+                  f'command_timeout). Its log ends:\n{procs.log_tail(name, lines=5)}',
+                  file=sys.stderr)
 
 
 class _Progress:
