@@ -1,7 +1,7 @@
 """Simulation-time schedules of the nodes' periodic messages."""
 import pytest
 
-from chassis_lab.core.timing import SimTimeSchedule, latency_stats
+from chassis_lab.core.timing import SimTimeSchedule, latency_summary
 
 
 def fired(schedule, stamps):
@@ -24,14 +24,11 @@ def test_schedule_starts_again_when_time_goes_back():
     assert fired(s, [0, 999_000_000, 1_000_000_000]) == [1_000_000_000]    # a restarted plant
 
 
-def test_latency_stats_pair_states_and_answers_by_stamp():
-    states = {k * 1_000_000: 10_000_000 + k * 1_000_000 for k in range(100)}
-    # answers 200 µs after their state, one 5 ms late, the last three never
-    answers = {stamp: t + 200_000 for stamp, t in states.items() if stamp < 97_000_000}
-    answers[50_000_000] = states[50_000_000] + 5_000_000
-    out = latency_stats(states, answers)
-    assert out['answered'] == 97 and out['unanswered'] == 3
+def test_latency_summary_in_microseconds():
+    lags = [200e-6] * 96 + [5e-3]                      # one late answer in 97
+    out = latency_summary(lags)
+    assert out['answered'] == 97
     assert out['latency_p50_us'] == pytest.approx(200.0)
     assert out['latency_max_us'] == pytest.approx(5000.0)
     assert out['latency_p99_us'] == pytest.approx(200.0 + 0.04 * 4800.0)   # rank 0.99 · 96 = 95.04
-    assert latency_stats(states, {}) == {'answered': 0, 'unanswered': 100}
+    assert latency_summary([]) == {}

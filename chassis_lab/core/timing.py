@@ -24,16 +24,13 @@ def period_stats(tick_times, period):
     }
 
 
-def latency_stats(state_ns, answer_ns):
-    """p50/p99/max (µs) of the time from each state to the answer for it: ``state_ns`` and
-    ``answer_ns`` map a stamp to when the state and the answer stamped with it were received
-    (ns, one clock); stamps without an answer are counted as ``unanswered``."""
-    stamps = sorted(set(state_ns) & set(answer_ns))
-    if not stamps:
-        return {'answered': 0, 'unanswered': len(state_ns)}
-    lag = np.array([answer_ns[s] - state_ns[s] for s in stamps], dtype=float) * 1e-3
-    return {'answered': len(stamps), 'unanswered': len(set(state_ns) - set(answer_ns)),
-            'latency_p50_us': float(np.percentile(lag, 50)),
+def latency_summary(seconds):
+    """p50/p99/max (µs) and count of latencies given in s (e.g. from publishing a state to its
+    answer arriving); {} for none."""
+    if not len(seconds):
+        return {}
+    lag = np.asarray(seconds, dtype=float) * 1e6
+    return {'answered': int(lag.size), 'latency_p50_us': float(np.percentile(lag, 50)),
             'latency_p99_us': float(np.percentile(lag, 99)), 'latency_max_us': float(lag.max())}
 
 

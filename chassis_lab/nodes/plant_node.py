@@ -22,7 +22,7 @@ from ..core.controllers import COMMAND_KINDS
 from ..core.plant import DivergenceError
 from ..core.lockstep import LockstepGate
 from ..core.scenario import PLANT_NODE, PLANT_PARAMS, build_plant, required_commands, substeps
-from ..core.timing import SimTimeSchedule, period_stats
+from ..core.timing import SimTimeSchedule, latency_summary, period_stats
 from .ros_params import declare_and_validate
 from .runtime import LeanNode, RCLError, interrupted, start_node
 
@@ -51,6 +51,7 @@ class PlantNode(LeanNode):
         self.resends = 0       # of the state now waiting for its answers
         self.counts = {'dropped': 0, 'stale': 0, 'resent': 0, 'timeouts': 0}
         self.passive_topics = []     #: command topics timed out at the last real-time tick
+        self.latencies = []          #: real time: s from publishing a state to its answer arriving
         self.tick_times = []
 
         self.clock_pub = self.create_publisher(Clock, 'clock', 10)
@@ -131,6 +132,7 @@ class PlantNode(LeanNode):
         self.state_msg = self.codec.encode(snap)
         self.state_pub.publish(self.state_msg)
         self.published_at = time.monotonic()
+        self.published_perf = time.perf_counter()
         self.resends = 0
         self.gate.expect(snap.stamp_ns)
         if self.display_schedule.due(snap.stamp_ns):
@@ -172,6 +174,8 @@ class PlantNode(LeanNode):
         if self.realtime:
             if self.held[topic][0] is None or stamp_ns >= self.held[topic][0]:
                 self.held[topic] = (stamp_ns, u)
+            if stamp_ns == self.plant.k * self.plant.dt_ns:   # the answer to the latest state
+                self.latencies.append(time.perf_counter() - self.published_perf)
             return
         self.offer(topic, stamp_ns, u)
 
@@ -257,6 +261,7 @@ class PlantNode(LeanNode):
                    cpu_s=time.process_time(), mode=self.values['mode'])
         if self.realtime:
             out.update(period_stats(self.tick_times, 1.0 / self.values['realtime_rate']))
+            out.update(latency_summary(self.latencies))
         return out
 
     def finish(self, code=0, level=mu.LEVEL_OK, message='finished'):

@@ -28,6 +28,9 @@ OFFLINE_RUNS = {
 #: lockstep targets, recorded, real-time factor: the ride graph (plant + LQR), the whole graph
 LOCKSTEP_TARGETS = {'ride': 2.0, 'whole': 1.0}
 WHOLE_GRAPH = 'full_graph_iso3888_rough_outage'
+#: the control rate the whole graph is measured at in real time (the highest it held with p99
+#: jitter <= 0.3 ms and no missed period here: 100 Hz gave a p99 of 1.1 ms)
+WHOLE_REALTIME_HZ = 50
 
 
 def _target(value, target, unit='x'):
@@ -94,8 +97,6 @@ def graph_run(duration, mode, rate=None, record=False, whole=False):
         if record:
             from .analysis import load_run
             path = Path(info['recording']['path'])
-            if mode == 'realtime':
-                recording['latency'] = command_latency(path, 'suspension/force_cmd')
             start = time.perf_counter()
             recorded = load_run(path)
             metrics = recorded.metrics    # decoding and metrics, as chassis-lab analyze does them
@@ -117,25 +118,11 @@ def graph_run(duration, mode, rate=None, record=False, whole=False):
     if recording:
         result['recording'] = recording
     for key in ('rate_hz', 'target_hz', 'jitter_p50_us', 'jitter_p99_us', 'jitter_max_us',
-                'missed_periods', 'timeouts'):
+                'missed_periods', 'timeouts', 'latency_p50_us', 'latency_p99_us',
+                'latency_max_us', 'answered'):
         if key in plant:
             result[key] = plant[key]
     return result
-
-
-def command_latency(path, command_topic):
-    """State→command latency from a recording: when the recorder received each command minus
-    when it received the state stamped the same (both on the recorder's wall clock)."""
-    from ..bag.reader import open_recording
-    from ..core.timing import latency_stats
-    rec = open_recording(path)
-
-    def received(topic):
-        out = {}
-        for log_ns, msg in rec.decoded(topic):
-            out.setdefault(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec, log_ns)
-        return out
-    return latency_stats(received('vehicle/state'), received(command_topic))
 
 
 def round_trip_rate():
@@ -223,9 +210,11 @@ def main(args):
     results['whole_graph_lockstep_recorded'] = graph_run(args.duration, 'lockstep', record=True,
                                                          whole=True)
     for rate in (500, 1000):
-        _say(f'real-time plant at {rate} Hz, {args.duration:g} s{", recorded" if rate == 1000 else ""} ...')
-        results[f'realtime_{rate}hz'] = graph_run(args.duration, 'realtime', rate,
-                                                  record=rate == 1000)
+        _say(f'real-time plant at {rate} Hz, {args.duration:g} s ...')
+        results[f'realtime_{rate}hz'] = graph_run(args.duration, 'realtime', rate)
+    _say(f'whole graph in real time at {WHOLE_REALTIME_HZ} Hz, recorded, {args.duration:g} s ...')
+    results['whole_graph_realtime'] = graph_run(args.duration, 'realtime', WHOLE_REALTIME_HZ,
+                                                record=True, whole=True)
     lock, rt = results['lockstep_1ms'], results['rclpy_round_trip']
     results['lockstep_vs_round_trip'] = lock['steps_per_s'] / rt['round_trips_per_s']
     for key in ('lockstep_1ms_recorded', 'whole_graph_lockstep_recorded'):
@@ -271,13 +260,19 @@ def main(args):
             met = r.get('jitter_p99_us', 1e9) <= 300.0 and missed < 1e-3
             print(f"                     target p99 <= 300 us and < 0.1 % missed "
                   f"({100 * missed:.2f} %): {'met' if met else 'NOT met'}")
-            lat = r['recording']['latency']
-            print(f"                     state -> command latency (recorded) p50 "
-                  f"{lat.get('latency_p50_us', 0):.0f} us p99 {lat.get('latency_p99_us', 0):.0f} us "
-                  f"max {lat.get('latency_max_us', 0):.0f} us, {lat['unanswered']} states unanswered; "
+            print(f"                     state -> command latency (at the plant: publishing a "
+                  f"state to its command arriving) p50 {r.get('latency_p50_us', 0):.0f} us p99 "
+                  f"{r.get('latency_p99_us', 0):.0f} us max {r.get('latency_max_us', 0):.0f} us; "
                   f"target p99 <= 1500 us: "
-                  f"{'met' if lat.get('latency_p99_us', 1e9) <= 1500.0 else 'NOT met'}")
+                  f"{'met' if r.get('latency_p99_us', 1e9) <= 1500.0 else 'NOT met'}")
         print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in r['cpu_percent'].items()))
+    w = results['whole_graph_realtime']
+    print(f"whole graph, real time {WHOLE_REALTIME_HZ} Hz, recorded: achieved {w.get('rate_hz', 0):.1f} Hz, "
+          f"jitter p99 {w.get('jitter_p99_us', 0):.0f} us, missed {w.get('missed_periods', 0)} periods, "
+          f"state -> command latency p50 {w.get('latency_p50_us', 0):.0f} us p99 "
+          f"{w.get('latency_p99_us', 0):.0f} us (targets at 1 kHz: p99 jitter 300 us, latency "
+          f"p99 1500 us)")
+    print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in w['cpu_percent'].items()))
 
 
 if __name__ == '__main__' and sys.argv[1:] == ['echo']:
