@@ -5,8 +5,11 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 PIP_VERSION := 26.3
 
-# Discovery never leaves this machine; the launcher and the tests pick their own domain ids.
+# Discovery never leaves this machine; the launcher and the tests pick their own domain ids
+# (`make demo DOMAIN_ID=7` chooses the demo's).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+DOMAIN_ID ?=
+RUN_ARGS := $(if $(DOMAIN_ID),--domain-id $(DOMAIN_ID),)
 
 .PHONY: demo test bench install freeze clean
 
@@ -20,8 +23,8 @@ $(STAMP): constraints.txt requirements.txt setup.py setup.cfg package.xml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/chassis-lab run config/scenarios/bump_80kmh.yaml --compare passive,lqr
-	$(BIN)/chassis-lab run config/scenarios/full_graph_iso3888_rough_outage.yaml
+	$(BIN)/chassis-lab run config/scenarios/bump_80kmh.yaml --compare passive,lqr $(RUN_ARGS)
+	$(BIN)/chassis-lab run config/scenarios/full_graph_iso3888_rough_outage.yaml $(RUN_ARGS)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
