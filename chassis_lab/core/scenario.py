@@ -110,6 +110,9 @@ PLANT_PARAMS = (
           3600.0, lo_open=True),
     Param('lockstep_resend', 0.5, 're-publish the waiting state after this long (lost first '
           'message, restarted controller)', 's', 0.0, 3600.0, lo_open=True),
+    Param('exit_ack_timeout', 0.3, 'at the end, wait at most this long for every reader to '
+          'acknowledge the last states (a DDS heartbeat can take 2-3 s; the samples are in the '
+          'readers by then)', 's', 0.0, 60.0),
     Param('realtime_rate', 1000.0, 'control rate in realtime mode', 'Hz', 1.0, 10000.0),
     Param('command_timeout', 0.05, 'realtime: a command older than this (simulation time) is '
           'absent and the actuator passive; 0 disables', 's', 0.0, 3600.0),

@@ -258,7 +258,8 @@ class PlantNode(LeanNode):
         wall = time.monotonic() - getattr(self, 'run_started', self.started)
         out = dict(self.counts, **self.plant.counters(), steps=self.plant.k,
                    wall_s=wall, sim_s=self.plant.k * self.plant.dt_ns * 1e-9,
-                   cpu_s=time.process_time(), mode=self.values['mode'])
+                   cpu_s=time.process_time(), mode=self.values['mode'],
+                   ack_wait_s=getattr(self, 'ack_wait_s', None))
         if self.realtime:
             out.update(period_stats(self.tick_times, 1.0 / self.values['realtime_rate']))
             out.update(latency_summary(self.latencies))
@@ -267,8 +268,10 @@ class PlantNode(LeanNode):
     def finish(self, code=0, level=mu.LEVEL_OK, message='finished'):
         stamp = self.plant.k * self.plant.dt_ns
         self.publish_diagnostics(stamp, level, message)
-        self.state_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5.0))
-        self.diag_pub.wait_for_all_acked(rclpy.duration.Duration(seconds=2.0))
+        waited, limit = time.perf_counter(), self.values['exit_ack_timeout']
+        for pub in (self.state_pub, self.diag_pub):
+            pub.wait_for_all_acked(rclpy.duration.Duration(seconds=limit))
+        self.ack_wait_s = time.perf_counter() - waited
         if self.values['stats_file']:
             with open(self.values['stats_file'], 'w') as f:
                 json.dump(self.stats(), f, indent=1)
