@@ -99,12 +99,21 @@ def test_ctrl_c_stops_every_node(tmp_path):
     while len(processes_mentioning(str(out / 'params.yaml'))) < 2 and time.monotonic() < deadline:
         time.sleep(0.2)
     assert len(processes_mentioning(str(out / 'params.yaml'))) == 2   # plant and controller
+    log = out / 'logs' / 'plant_node.log'
+    while time.monotonic() < deadline and not (log.exists() and 'run started' in log.read_text()):
+        time.sleep(0.1)
     time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
     assert 'interrupted' in err
     assert not processes_mentioning(str(out))
+    # its recording is of a run that did not finish: nothing is blamed on the recorder
+    from chassis_lab.tools.analysis import load_run, recording_summary
+    run = load_run(out / 'recording.mcap')
+    assert not run.finished and run.missing_states[0] == 0
+    summary = '\n'.join(recording_summary(run))
+    assert 'the run did not finish' in summary and 'states missing' not in summary
 
 
 def test_nodes_end_when_the_launcher_is_killed(tmp_path):

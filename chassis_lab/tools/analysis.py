@@ -41,14 +41,25 @@ class RecordedRun:
         return run_metrics(self.plant, self.vehicle, self.snapshots)
 
     @cached_property
+    def finished(self):
+        """True when plant_node's last recorded status says the run finished (False for a run
+        that was stopped, or a recording without the plant's diagnostics)."""
+        status = self.statuses.get('plant_node')
+        return status is not None and status.message.startswith('finished')
+
+    @cached_property
     def missing_states(self):
         """States the plant published that the recording lacks: (count, [(t_before, t_after)] of
-        each gap), from the plant's period (its step, or its control period in real time)."""
+        each gap), from the plant's period (its step, or its control period in real time). Of a
+        run that did not finish (:attr:`finished`) only the gaps count: the plant published
+        nothing after its last state."""
         values = recorded_values(self.plant)
         period = (values['dt'] if values['mode'] == 'lockstep' else 1.0 / values['realtime_rate'])
         stamps = np.array([s.stamp_ns for s in self.snapshots]) * 1e-9
-        expected = round(values['duration'] / period) + 1 if self.plant.get('duration') else len(stamps)
         gaps = [(float(a), float(b)) for a, b in zip(stamps[:-1], stamps[1:]) if b - a > 1.5 * period]
+        if not self.finished:
+            return sum(round((b - a) / period) - 1 for a, b in gaps), gaps
+        expected = round(values['duration'] / period) + 1 if self.plant.get('duration') else len(stamps)
         return max(expected - len(stamps), 0), gaps
 
     @cached_property
@@ -130,6 +141,12 @@ def recording_summary(run):
                      f"{p.get('road.type')}, dt {p.get('dt')} s, speed {p.get('speed'):.3g} m/s")
     lines += [f'- **incomplete**: {line}' for line in rec.recovery]
     missing, gaps = run.missing_states
+    if not run.finished:
+        status = run.statuses.get('plant_node')
+        lines.append(f'- **the run did not finish**: its states end at t = {run.snapshots[-1].t:.3f} '
+                     f's of {recorded_values(run.plant)["duration"]:g} s' +
+                     (f' (plant_node said last: "{status.message}")' if status else
+                      ' (no status from plant_node)'))
     if missing:
         where = ', '.join(f'{a:.3f}–{b:.3f} s' for a, b in gaps[:5]) + (' …' if len(gaps) > 5 else '')
         lines.append(f'- **{missing} states missing** (the recorder lost them: a machine too busy '
