@@ -382,11 +382,13 @@ def test_fdd_node_waits_for_late_commands_in_lockstep(tmp_path):
         states = node.create_publisher(JointState, 'vehicle/state', qos)
         torques = node.create_publisher(JointState, 'dyc/torque_cmd', qos)
         procs.start('fdd_node', [params])
-        assert spin_until(ex, lambda: states.get_subscription_count() and torques.get_subscription_count(), 20)
+        assert spin_until(ex, lambda: states.get_subscription_count() and torques.get_subscription_count()
+                          and node.count_publishers('fdd/faults'), 20)
         for snap in snaps:
             states.publish(codec.encode(snap))
+        assert spin_until(ex, lambda: verdicts, 20)     # state 0 needs no command ...
         spin_until(ex, lambda: len(verdicts) > 1, 2.0)
-        assert len(verdicts) == 1                       # state 0 needs no command; 1 waits for one
+        assert len(verdicts) == 1                       # ... state 1 waits for one
         for snap, torque in zip(snaps, commands):
             torques.publish(mu.encode_corner_command(snap.stamp_ns, torque))
         assert spin_until(ex, lambda: len(verdicts) >= len(snaps), 20), len(verdicts)

@@ -30,6 +30,7 @@ class Controller:
         self.states, self.diagnostics, self.odom = [], [], []
         self.bad_sent = 0
         self.bad_every = bad_every
+        self.stamps, self.spoiled = set(), set()
         self.pub = node.create_publisher(JointState, 'suspension/force_cmd', QOS)
         node.create_subscription(JointState, 'vehicle/state', self.on_state, QOS)
         node.create_subscription(DiagnosticArray, 'diagnostics', self.diagnostics.append, 100)
@@ -38,7 +39,10 @@ class Controller:
     def on_state(self, msg):
         self.states.append(msg)
         snap = mu.decode_state(msg)
-        if len(self.states) % self.bad_every == 2:   # never on the final state
+        self.stamps.add(snap.stamp_ns)
+        # by distinct states (a re-sent one is answered again, not spoiled again); never the last
+        if len(self.stamps) % self.bad_every == 2 and snap.stamp_ns not in self.spoiled:
+            self.spoiled.add(snap.stamp_ns)
             for names, effort in ((['fl', 'fr', 'rl', 'rr'], [math.nan, 0.0, 0.0, 0.0]),
                                   (['fl', 'fr', 'rl', 'xx'], [1e9] * 4), (['fl'], [1e9])):
                 bad = JointState(name=names, effort=effort)
