@@ -29,6 +29,7 @@ from . import handling as hm
 from . import tyre
 from .integrate import integrate
 from .jit import enabled as numba_available, jit as _jit, numba
+from .kernels import maximum as _maximum
 
 __all__ = ['HandlingKernel', 'NumpyHandling', 'handling_dynamics', 'numba_available',
            'MAX_SUBSTEPS']
@@ -82,12 +83,6 @@ def _pack(params, slip, dt, max_substeps, longitudinal=tyre.THESIS_LONGITUDINAL,
 
 
 # --- scalar helpers: numpy's semantics, one value at a time -----------------------------------
-
-@_jit
-def _maximum(a, b):
-    """np.maximum for two floats (NaN propagates)."""
-    return a if (a > b or a != a) else b
-
 
 @_jit
 def _py_hypot(x, y):

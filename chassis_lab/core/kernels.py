@@ -59,27 +59,39 @@ def project_point(px, py, index, points, seg, length, unit, s, loop_from):
 
 
 @jit
-def _interp(x, xp, fp):
-    """np.interp for one x inside [xp[0], xp[-1]], as numpy's C code has it: f_j where x = x_j,
-    else slope·(x − x_j) + f_j."""
-    if x == xp[-1]:
-        return fp[-1]
+def _segment(x, xp):
+    """The segment j with xp[j] <= x < xp[j + 1], for x in [xp[0], xp[-1]) (bisection)."""
     lo, hi = 0, len(xp) - 1
-    while hi - lo > 1:             # xp[lo] <= x < xp[hi]
+    while hi - lo > 1:
         mid = (lo + hi) // 2
         if xp[mid] <= x:
             lo = mid
         else:
             hi = mid
-    if xp[lo] == x:
-        return fp[lo]
-    slope = (fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo])
-    value = slope * (x - xp[lo]) + fp[lo]
-    if value != value:             # numpy's fallback for an infinite slope
-        value = slope * (x - xp[lo + 1]) + fp[lo + 1]
-        if value != value and fp[lo] == fp[lo + 1]:
-            value = fp[lo]
+    return lo
+
+
+@jit
+def _interp_on(x, xp, fp, j):
+    """np.interp at x on its segment j, as numpy's C code has it: f_j where x = x_j, else
+    slope·(x − x_j) + f_j (and numpy's fallback for an infinite slope)."""
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    value = slope * (x - xp[j]) + fp[j]
+    if value != value:
+        value = slope * (x - xp[j + 1]) + fp[j + 1]
+        if value != value and fp[j] == fp[j + 1]:
+            value = fp[j]
     return value
+
+
+@jit
+def _interp(x, xp, fp):
+    """np.interp for one x inside [xp[0], xp[-1]]."""
+    if x == xp[-1]:
+        return fp[-1]
+    return _interp_on(x, xp, fp, _segment(x, xp))
 
 
 @jit
@@ -105,14 +117,8 @@ def _track_at(s, xs, hs, slopes):
     if n < 2 or s <= xs[0] or s >= xs[-1]:
         height = hs[0] if s <= xs[0] else hs[-1]
         return height, (slopes[0] if n >= 2 and s == xs[0] else 0.0)
-    lo, hi = 0, n - 1              # the segment xs[lo] <= s < xs[lo + 1]
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if xs[mid] <= s:
-            lo = mid
-        else:
-            hi = mid
-    return _interp(s, xs[lo:lo + 2], hs[lo:lo + 2]), slopes[lo]
+    j = _segment(s, xs)
+    return _interp_on(s, xs, hs, j), slopes[j]
 
 
 @jit
@@ -155,7 +161,7 @@ def clear_of_contact(x, z_r, G, contact):
 
 
 @jit
-def _maximum(a, b):
+def maximum(a, b):
     """np.maximum for two floats (NaN propagates)."""
     return a if (a > b or a != a) else b
 
@@ -166,12 +172,12 @@ def _contact_forces(x, z_r, G, contact, stop_k, stops, lift):
     d = np.dot(x[:3], G) - x[3:7]
     for c in range(4):
         if contact[1] > 0.0:
-            pen = _maximum(-d[c] - contact[2], 0.0) - _maximum(d[c] - contact[3], 0.0)
+            pen = maximum(-d[c] - contact[2], 0.0) - maximum(d[c] - contact[3], 0.0)
             stops[c] = stop_k[0] * pen + stop_k[1] * (pen * pen * pen)
         else:
             stops[c] = 0.0
         if contact[0] > 0.0:
-            lift[c] = _maximum(-(contact[5 + c] + contact[4] * (z_r[c] - x[3 + c])), 0.0)
+            lift[c] = maximum(-(contact[5 + c] + contact[4] * (z_r[c] - x[3 + c])), 0.0)
         else:
             lift[c] = 0.0
 
