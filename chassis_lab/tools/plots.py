@@ -1,6 +1,6 @@
 """Plots of runs (PNG, no display needed): time series of the ride and the handling part, and the
 driven path."""
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -39,12 +39,18 @@ class PlotContext:
                    path=build_path(values, vehicle.width) if model != 'ride' else None,
                    coupling=vehicle.coupling if model == 'full' else None)
 
+    def trajectory(self, snapshots):
+        """The run's arrays; a full car's with the load-transfer moments on the body (computed
+        once here for every panel that needs the body accelerations)."""
+        traj = Trajectory.from_snapshots(snapshots)
+        if self.coupling is not None and traj.h is not None:
+            traj = replace(traj, body_moment=load_transfer_moments(
+                self.ride.params, self.coupling, self.handling, self.slip, traj))
+        return traj
+
 
 def _body_acc(tr, c):
-    moment = tr.body_moment
-    if moment is None and tr.h is not None and c.coupling is not None:
-        moment = load_transfer_moments(c.ride.params, c.coupling, c.handling, c.slip, tr)
-    return c.ride.body_accelerations(tr.x, tr.u, tr.road, moment)
+    return c.ride.body_accelerations(tr.x, tr.u, tr.road, tr.body_moment)
 
 
 def _per_wheel(values):
@@ -118,13 +124,13 @@ def _pyplot():
     return plt
 
 
-def plot_panels(path, context, runs, panels, window=None, title=''):
+def plot_panels(path, context, trajectories, panels, window=None, title=''):
     """One figure of stacked panels sharing the time axis, every run overlaid.
 
-    ``runs`` maps a label to a list of snapshots; ``window`` = (t0, t1) in s limits the time axis.
-    A panel whose curves all stay below :data:`ZERO` is drawn as zero and says so.
+    ``trajectories`` maps a label to a run's :meth:`PlotContext.trajectory`; ``window`` = (t0,
+    t1) in s limits the time axis. A panel whose curves all stay below :data:`ZERO` is drawn as
+    zero and says so.
     """
-    trajectories = {label: Trajectory.from_snapshots(s) for label, s in runs.items()}
     figure = []
     for ylabel, series in panels:
         curves = []
@@ -250,7 +256,8 @@ def comparison_plot(path, context, runs, window=None, title=''):
         panels += [HEAVE, HEAVE_ACC, PITCH_ACC, FORCES]
     if context.handling is not None:
         panels += [YAW_RATE, SIDE_SLIP, TORQUE]
-    plot_panels(path, context, runs, panels, window, title)
+    trajectories = {label: context.trajectory(s) for label, s in runs.items()}
+    plot_panels(path, context, trajectories, panels, window, title)
 
 
 def report_figures(out_dir, context, runs, window=None, title=''):
@@ -263,12 +270,13 @@ def report_figures(out_dir, context, runs, window=None, title=''):
     if context.ride is not None:
         figures.update(RIDE_FIGURES)
     out = {}
+    trajectories = {label: context.trajectory(s) for label, s in runs.items()}
     for stem, (caption, panels) in figures.items():
         path = out_dir / f'{stem}.png'
         heading = f'{caption} — {title}' if title else caption
         if panels is None:
             path_plot(path, context, runs, heading)
         else:
-            plot_panels(path, context, runs, panels, window, heading)
+            plot_panels(path, context, trajectories, panels, window, heading)
         out[stem] = (caption, path)
     return out
