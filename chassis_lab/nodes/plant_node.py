@@ -8,7 +8,6 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import ExternalShutdownException
 from rclpy.task import Future
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -24,7 +23,7 @@ from ..core.lockstep import LockstepGate
 from ..core.scenario import PLANT_NODE, PLANT_PARAMS, build_plant, required_commands, substeps
 from ..core.timing import SimTimeSchedule, latency_summary, period_stats
 from .ros_params import declare_and_validate
-from .runtime import LeanNode, RCLError, interrupted, start_node
+from .runtime import SPIN_ERRORS, LeanNode, interrupted, start_node
 
 # A short writer history keeps Fast DDS piggybacking heartbeats, so acknowledgements (and the
 # final wait for them) are prompt; subscribers buffer in their own, deeper, history.
@@ -132,7 +131,6 @@ class PlantNode(LeanNode):
         self.state_msg = self.codec.encode(snap)
         self.state_pub.publish(self.state_msg)
         self.published_at = time.monotonic()
-        self.published_perf = time.perf_counter()
         self.resends = 0
         self.gate.expect(snap.stamp_ns)
         if self.display_schedule.due(snap.stamp_ns):
@@ -175,7 +173,7 @@ class PlantNode(LeanNode):
             if self.held[topic][0] is None or stamp_ns >= self.held[topic][0]:
                 self.held[topic] = (stamp_ns, u)
             if stamp_ns == self.plant.k * self.plant.dt_ns:   # the answer to the latest state
-                self.latencies.append(time.perf_counter() - self.published_perf)
+                self.latencies.append(time.monotonic() - self.published_at)
             return
         self.offer(topic, stamp_ns, u)
 
@@ -297,7 +295,7 @@ def main(args=None):
     try:
         rclpy.spin_until_future_complete(node, node.done)
         code = node.done.result() if node.done.done() else 1
-    except (KeyboardInterrupt, ExternalShutdownException, RCLError) as e:
+    except SPIN_ERRORS as e:
         if not interrupted(e):
             raise
         code = 130
