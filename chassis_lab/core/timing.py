@@ -17,9 +17,7 @@ def period_stats(tick_times, period):
         'ticks': int(t.size),
         'rate_hz': float((t.size - 1) / (t[-1] - t[0])),
         'target_hz': 1.0 / period,
-        'jitter_p50_us': float(np.percentile(jitter, 50) * 1e6),
-        'jitter_p99_us': float(np.percentile(jitter, 99) * 1e6),
-        'jitter_max_us': float(jitter.max() * 1e6),
+        **_spread_us(jitter, 'jitter'),
         'missed_periods': int(np.sum(np.maximum(np.round(intervals / period) - 1, 0))),
     }
 
@@ -29,9 +27,15 @@ def latency_summary(seconds):
     answer arriving); {} for none."""
     if not len(seconds):
         return {}
-    lag = np.asarray(seconds, dtype=float) * 1e6
-    return {'answered': int(lag.size), 'latency_p50_us': float(np.percentile(lag, 50)),
-            'latency_p99_us': float(np.percentile(lag, 99)), 'latency_max_us': float(lag.max())}
+    return {'answered': len(seconds), **_spread_us(seconds, 'latency')}
+
+
+def _spread_us(seconds, name):
+    """{NAME_p50_us, NAME_p99_us, NAME_max_us} of durations given in s."""
+    x = np.asarray(seconds, dtype=float)
+    return {f'{name}_p50_us': float(np.percentile(x, 50) * 1e6),
+            f'{name}_p99_us': float(np.percentile(x, 99) * 1e6),
+            f'{name}_max_us': float(x.max() * 1e6)}
 
 
 class SimTimeSchedule:
