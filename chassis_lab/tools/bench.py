@@ -17,17 +17,17 @@ from .offline import offline_setup
 ROUND_TRIPS = 3000
 
 
+WHOLE_GRAPH = 'full_graph_iso3888_rough_outage'
 #: the offline runs measured: label → (scenario, controller replacing the scenario's or None,
 #: target real-time factor or None)
 OFFLINE_RUNS = {
     'ride + LQR (thesis bump)': ('bump_80kmh', 'lqr', 1000.0),
     'handling + RSMC + FDD (dry lane change, outage)': ('dry_lane_change_30ms_outage', None, None),
     'full + passive (ISO 3888-1 over ISO road)': ('full_iso3888_rough_80kmh', None, 50.0),
-    'full + LQR + RSMC + FDD (whole graph scenario)': ('full_graph_iso3888_rough_outage', None, 50.0),
+    'full + LQR + RSMC + FDD (whole graph scenario)': (WHOLE_GRAPH, None, 50.0),
 }
 #: lockstep targets, recorded, real-time factor: the ride graph (plant + LQR), the whole graph
 LOCKSTEP_TARGETS = {'ride': 2.0, 'whole': 1.0}
-WHOLE_GRAPH = 'full_graph_iso3888_rough_outage'
 #: the control rate the whole graph is measured at in real time (the highest it held with p99
 #: jitter <= 0.3 ms and no missed period here: 100 Hz gave a p99 of 1.1 ms)
 WHOLE_REALTIME_HZ = 50
@@ -40,13 +40,18 @@ def _target(value, target, unit='x'):
     return f'   target >= {target:g}{unit}: {"met" if value >= target else "NOT met"}'
 
 
+def _scenario(name, overrides):
+    """The scenario config/scenarios/NAME.yaml with ``overrides``."""
+    return Scenario(config_dir() / 'scenarios' / f'{name}.yaml', overrides)
+
+
 def offline_rtf(scenario_name, duration, controller=None):
     """Real-time factor of an offline run of a scenario (simulated s per wall s), after a short
     warm-up run (numba's compile or cache load is start-up, not speed)."""
-    path = config_dir() / 'scenarios' / f'{scenario_name}.yaml'
-    plant, laws, observers = offline_setup(Scenario(path, ['duration=0.01']), controller)
+    plant, laws, observers = offline_setup(_scenario(scenario_name, ['duration=0.01']), controller)
     run(plant, laws, observers=observers)
-    plant, laws, observers = offline_setup(Scenario(path, [f'duration={duration}']), controller)
+    plant, laws, observers = offline_setup(_scenario(scenario_name, [f'duration={duration}']),
+                                           controller)
     start = time.perf_counter()
     run(plant, laws, observers=observers)
     wall = time.perf_counter() - start
@@ -89,7 +94,7 @@ def graph_run(duration, mode, rate=None, record=False, whole=False):
     if rate:
         overrides.append(f'realtime_rate={rate}')
     name = WHOLE_GRAPH if whole else 'bump_80kmh'
-    scenario = Scenario(config_dir() / 'scenarios' / f'{name}.yaml', overrides)
+    scenario = _scenario(name, overrides)
     recording = {}
     with tempfile.TemporaryDirectory() as out:
         _, _, info = run_graph(scenario, None if whole else 'lqr', mode=mode, out_dir=out,
