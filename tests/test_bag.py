@@ -185,7 +185,7 @@ def test_killed_writer_reads_to_last_complete_chunk(tmp_path):
 
 def test_not_a_recording(tmp_path):
     (tmp_path / 'x.mcap').write_bytes(b'not mcap at all')
-    with pytest.raises(RecordingError, match='not a readable MCAP'):
+    with pytest.raises(RecordingError, match='not an MCAP file'):
         open_recording(tmp_path / 'x.mcap')
     with pytest.raises(RecordingError, match='no such file'):
         open_recording(tmp_path / 'missing.mcap')

@@ -149,8 +149,11 @@ def recording_summary(run):
                       ' (no status from plant_node)'))
     if missing:
         where = ', '.join(f'{a:.3f}–{b:.3f} s' for a, b in gaps[:5]) + (' …' if len(gaps) > 5 else '')
-        lines.append(f'- **{missing} states missing** (the recorder lost them: a machine too busy '
-                     f'for it); gaps after {where or "the last state"}')
+        cause = ('lost with the damaged part of the file' if any('damaged' in line for line in
+                                                                  rec.recovery)
+                 else 'the recorder lost them: a machine too busy for it')
+        lines.append(f'- **{missing} states missing** ({cause}); gaps after '
+                     f'{where or "the last state"}')
     for name, status in sorted(run.statuses.items()):
         if name == 'recorder_node':
             continue
