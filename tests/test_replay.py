@@ -27,17 +27,19 @@ def rosbags_contents(path, topic):
     return rosbags_messages(path)[0].get(topic, [])
 
 
-def listen(subscriptions, args, expect, timeout=30):
+def listen(subscriptions, args, expect, timeout=30, wait_for=None):
     """Start a replay with ``args`` while subscribed; returns ({topic: [(t_rx, msg)]}, stderr).
 
-    The replay waits for our subscriptions (--wait-for): discovery between two new processes
+    The replay waits for our subscriptions (--wait-for; ``wait_for`` names those of them the
+    replay publishes, default all): discovery between two new processes
     can take a few seconds, and a replay of a volatile topic does not wait for late joiners."""
     got = {topic: [] for topic, _, _ in subscriptions}
     with graph_node('replay_listener') as (node, executor):
         for topic, cls, qos in subscriptions:
             node.create_subscription(cls, topic, lambda m, t=topic: got[t].append(
                 (time.monotonic(), m)), qos)
-        proc = replay(*args, '--wait-for', ','.join(t for t, _, _ in subscriptions))
+        waits = wait_for or [t for t, _, _ in subscriptions]
+        proc = replay(*args, '--wait-for', ','.join(waits))
         try:
             spin_until(executor, lambda: sum(len(v) for v in got.values()) >= expect, timeout)
             spin_until(executor, lambda: False, 0.3)     # anything extra would show up now
@@ -90,7 +92,7 @@ def test_topic_filter_remap_and_start_offset():
     got, _ = listen([('/renamed', String, RELIABLE), ('/topic', String, RELIABLE),
                      ('/rosout', Log, LATCHED)],
                     [TALKER, '--rate', '4', '--exclude', 'rosout', '--remap', '/topic:=/renamed',
-                     '--start-offset', '2.4'], expect=5)
+                     '--start-offset', '2.4'], expect=5, wait_for=['/renamed'])
     assert [m.data for _, m in got['/renamed']] == [f'Hello, world! {i}' for i in range(5, 10)]
     assert got['/topic'] == [] and got['/rosout'] == []
 

@@ -26,7 +26,12 @@ class ReplayOptions:
     clock: float = 0.0                             #: publish clock at this rate (Hz); 0: no
     delay: float = 1.0                             #: s between creating publishers and playing
     wait_for: list = field(default_factory=list)   #: topics that must have a subscriber first
+    wait_timeout: float = 30.0                     #: s to wait for them before giving up
     progress: bool = True
+
+
+class ReplayError(RuntimeError):
+    """A replay that cannot start: a --wait-for topic never got a subscriber."""
 
 
 def parse_remaps(items):
@@ -73,6 +78,11 @@ def play(recording, options, context=None):
     from rosgraph_msgs.msg import Clock
 
     chosen = select_topics(recording, options, warn=lambda s: print(s, file=sys.stderr))
+    outputs = {out for out, _ in chosen.values()} | ({CLOCK_TOPIC} if options.clock else set())
+    not_played = [t for t in map(absolute_topic, options.wait_for) if t not in outputs]
+    if not_played:
+        raise ValueError(f'--wait-for {", ".join(not_played)}: not among the topics replayed '
+                         f'({", ".join(sorted(outputs)) or "none"})')
     t0 = recording.start_ns + int(options.start_offset * 1e9)
     messages = [m for m in recording.messages if m.topic in chosen and m.log_ns >= t0]
     if not messages:
@@ -86,7 +96,10 @@ def play(recording, options, context=None):
         clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, 10) if options.clock else None
         sent = [0]
         try:
-            _wait_for_subscribers(node, pubs, chosen, options)
+            by_output = {out: pubs[name] for name, (out, _) in chosen.items()}
+            if clock_pub is not None:
+                by_output[CLOCK_TOPIC] = clock_pub
+            _wait_for_subscribers(by_output, options)
             while True:
                 _play_once(messages, pubs, clock_pub, options, sent)
                 if not options.loop:
@@ -100,15 +113,19 @@ def play(recording, options, context=None):
         node.destroy_node()
 
 
-def _wait_for_subscribers(node, pubs, chosen, options):
-    """Give subscribers ``delay`` s to connect, or until every ``wait_for`` topic has one."""
-    by_output = {out: pubs[name] for name, (out, _) in chosen.items()}
-    waits = [by_output[t] for t in map(absolute_topic, options.wait_for) if t in by_output]
-    deadline = time.monotonic() + (30.0 if waits else options.delay)
+def _wait_for_subscribers(by_output, options):
+    """Give subscribers ``delay`` s to connect, or wait until every ``wait_for`` topic (a key of
+    ``by_output``, published name → publisher) has one (ReplayError after ``wait_timeout`` s)."""
+    waits = {t: by_output[t] for t in map(absolute_topic, options.wait_for)}
+    deadline = time.monotonic() + (options.wait_timeout if waits else options.delay)
     while time.monotonic() < deadline:
-        if waits and all(p.get_subscription_count() > 0 for p in waits):
+        if waits and all(p.get_subscription_count() > 0 for p in waits.values()):
             return
         time.sleep(0.02)
+    lonely = [t for t, p in waits.items() if p.get_subscription_count() == 0]
+    if lonely:
+        raise ReplayError(f'no subscriber on {", ".join(lonely)} within '
+                          f'{options.wait_timeout:g} s (--wait-timeout); nothing replayed')
 
 
 def _play_once(messages, pubs, clock_pub, options, sent):
