@@ -10,6 +10,7 @@ RECORDER_NODE = 'recorder_node'
 
 RECORDER_PARAMS = (
     Param('output', '', 'the .mcap file to write (empty: chassis_lab_<date>-<time>.mcap here)'),
+    Param('overwrite', False, 'replace an existing output file (otherwise refused)'),
     Param('topics', '', 'comma-separated topics to record; empty: every topic, also those that '
           'appear later'),
     Param('exclude', '', 'regular expression of topics not to record'),

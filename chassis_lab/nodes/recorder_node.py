@@ -4,6 +4,8 @@ Topics are found by discovery, also those that appear later, and taken as serial
 the subscription QoS adapts to the publishers' offers as rosbag2's does. Per-topic counts go to
 diagnostics while it runs and to the log and the file when it stops (SIGINT or SIGTERM).
 """
+import os
+
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from diagnostic_msgs.msg import DiagnosticArray
@@ -23,8 +25,10 @@ class RecorderNode(LeanNode):
         super().__init__(RECORDER_NODE)
         self.values = v = declare_and_validate(self, RECORDER_PARAMS)
         self.filter = TopicFilter(comma_list(v['topics']), v['exclude'])
-        self.session = RecordingSession(v['output'] or default_output(), v['chunk_size'],
-                                        v['compression'])
+        output = v['output'] or default_output()
+        if os.path.lexists(output) and not v['overwrite']:
+            raise ParameterError(f'{output} exists; name another output or set overwrite:=true')
+        self.session = RecordingSession(output, v['chunk_size'], v['compression'])
         self.skipped = set()
         self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         # Wall-clock timers: on simulation time, the node clock stands still until the plant runs.

@@ -15,6 +15,7 @@ import time
 
 from ..bag.recorder import RECORDER_NODE
 from ..config import write_params_file
+from ..core.params import ParameterError
 from ..core.scenario import PLANT_NODE, run_metrics, substeps
 from .graph import NodeProcesses, isolated_env, pick_domain_id
 
@@ -50,6 +51,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     scenario.observers(controllers)
     label = '+'.join(controllers)
     out = Path(out_dir) if out_dir else run_dir_for(scenario, label)
+    if record and (out / 'recording.mcap').exists():
+        raise ParameterError(f'{out} holds a recording already; name another run folder (--out)')
     out.mkdir(parents=True, exist_ok=True)
     domain = domain_id if domain_id is not None else pick_domain_id(
         avoid=[os.environ.get('ROS_DOMAIN_ID', '')])
@@ -205,8 +208,9 @@ def _report_recording(path, label, states):
                   file=sys.stderr)
     missing = states - len(run.snapshots)
     if missing or dropped or not run.recording.complete:
-        print(f'warning: the recording misses {missing} of {states} states; recorder drops: '
-              f'{dropped or "none"}; {"; ".join(run.recording.recovery)}', file=sys.stderr)
+        print('; '.join([f'warning: the recording misses {missing} of {states} states',
+                         f'recorder drops: {dropped or "none"}', *run.recording.recovery]),
+              file=sys.stderr)
     return {'path': str(path), 'report': str(report), 'messages': len(run.recording.messages),
             'states': len(run.snapshots), 'missing_states': missing, 'dropped': dropped}
 
