@@ -66,7 +66,9 @@ def start_node(name, factory, refused, args=None):
     try:
         return factory()
     except refused as e:
-        print(f'{name}: error: {e}', file=sys.stderr)
+        text = str(e)
+        text = text[len(name) + 2:] if text.startswith(f'{name}: ') else text
+        print(f'{name}: error: {text}', file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(2)
 

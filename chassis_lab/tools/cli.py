@@ -2,6 +2,8 @@
 bicycle, params, bench)."""
 import argparse
 import json
+import os
+import signal
 import sys
 
 from ..config import Scenario, node_schemas
@@ -44,9 +46,10 @@ def _scenario_args(p):
                    help='run once per controller named (e.g. passive,skyhook,lqr), each replacing '
                    "the scenario's one of its kind, and print one table with the change against "
                    'the first')
-    p.add_argument('--plot', default=None, metavar='PNG',
+    p.add_argument('--plot', default=None, metavar='PNG', type=_figure_file,
                    help='save heave, pitch acceleration and actuator forces vs time')
-    p.add_argument('--window', default=None, metavar='T0,T1', help='time window of the plot, s')
+    p.add_argument('--window', default=None, metavar='T0,T1', type=_window_arg,
+                   help='time window of the plot, s (0 <= T0 < T1)')
     p.add_argument('--json', action='store_true', help='print the results as JSON')
 
 
@@ -134,6 +137,9 @@ def build_parser():
     rec.add_argument('-o', '--output', default='', help='the .mcap file (default: '
                      'chassis_lab_<date>-<time>.mcap here)')
     _topic_args(rec)
+    rec.add_argument('--overwrite', action='store_true',
+                     help='replace an existing output file (otherwise refused, as ros2 bag record '
+                     'refuses an existing bag)')
     rec.add_argument('--use-sim-time', action='store_true',
                      help='log times on the clock topic (as chassis-lab run does in lockstep)')
     _set_arg(rec, 'any other recorder_node parameter, e.g. chunk_size=65536')
@@ -158,7 +164,11 @@ def build_parser():
     rep.add_argument('--delay', type=float, default=1.0, metavar='S',
                      help='wait this long for subscribers to connect before playing (default 1)')
     rep.add_argument('--wait-for', default='', metavar='A,B,...',
-                     help='instead of --delay, start once these topics have a subscriber')
+                     help='instead of --delay, start once these topics have a subscriber (each '
+                     'must be among the topics replayed)')
+    rep.add_argument('--wait-timeout', type=float, default=30.0, metavar='S',
+                     help='with --wait-for: give up (exit 1, nothing replayed) after this many '
+                     'seconds without a subscriber (default 30)')
     rep.add_argument('--quiet', action='store_true', help='no progress output')
 
     ana = sub.add_parser('analyze', formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -172,8 +182,10 @@ def build_parser():
     ana.add_argument('recording', help='an .mcap file or a bag directory')
     ana.add_argument('--compare', nargs='+', default=[], metavar='OTHER',
                      help='more recordings, compared with the first')
-    ana.add_argument('--plots', default=None, metavar='DIR', help='write PNGs and report.md here')
-    ana.add_argument('--window', default=None, metavar='T0,T1', help='time window of the plots, s')
+    ana.add_argument('--plots', default=None, metavar='DIR', type=_folder,
+                     help='write PNGs and report.md here (made if missing)')
+    ana.add_argument('--window', default=None, metavar='T0,T1', type=_window_arg,
+                     help='time window of the plots, s (0 <= T0 < T1)')
     ana.add_argument('--vehicle', default=None,
                      help='vehicle parameter set, when the recording has no vehicle/description')
     ana.add_argument('--json', action='store_true', help='print the results as JSON')
@@ -193,7 +205,7 @@ def build_parser():
                      '(default 0.08)')
     bic.add_argument('--beta-max', type=float, default=BETA_MAX_2DOF, help='side-slip limit, rad '
                      f"(default {BETA_MAX_2DOF:g}, the 2-DOF chapter's 2 degrees)")
-    bic.add_argument('--plot', default=None, metavar='PNG',
+    bic.add_argument('--plot', default=None, metavar='PNG', type=_figure_file,
                      help='save steering, yaw rate with references, side slip and yaw moment')
     bic.add_argument('--json', action='store_true', help='print the results as JSON')
 
@@ -223,8 +235,60 @@ def _domain_id(text):
     return value
 
 
-def _window(args):
-    return tuple(float(v) for v in args.window.split(',')) if args.window else None
+#: the file types matplotlib writes (the --plot file's suffix picks one)
+FIGURE_TYPES = ('png', 'pdf', 'svg', 'svgz', 'eps', 'ps', 'jpg', 'jpeg', 'tif', 'tiff', 'webp')
+
+
+def _figure_file(text):
+    """A figure path whose folder exists and whose suffix matplotlib writes."""
+    from pathlib import Path
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f'{text} is a folder; name a file, e.g. {path / "run.png"}')
+    if not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f'{text}: no folder {path.parent}')
+    if path.suffix.lower().lstrip('.') not in FIGURE_TYPES:
+        raise argparse.ArgumentTypeError(f"{text}: the suffix must name a figure type: "
+                                         f"{', '.join(FIGURE_TYPES)}")
+    return text
+
+
+def _folder(text):
+    """A folder that exists or can be made (not a file)."""
+    from pathlib import Path
+    existing = next((p for p in [Path(text), *Path(text).parents] if p.exists()), Path('.'))
+    if not existing.is_dir():
+        raise argparse.ArgumentTypeError(f'{text}: {existing} is a file, not a folder')
+    return text
+
+
+def _check_environment_domain():
+    """record and replay join the graph of ROS_DOMAIN_ID: refuse one Fast DDS cannot use."""
+    text = os.environ.get('ROS_DOMAIN_ID', '')
+    if text.strip():
+        try:
+            _domain_id(text.strip())
+        except argparse.ArgumentTypeError as e:
+            raise ParameterError(f'ROS_DOMAIN_ID={text}: {e}') from None
+
+
+def _window_arg(text):
+    """'T0,T1' → (T0, T1) in s with 0 <= T0 < T1."""
+    parts = text.split(',')
+    try:
+        t0, t1 = (float(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r}: expected two times in s, T0,T1 (e.g. '
+                                         '0.5,2)') from None
+    if not 0 <= t0 < t1 < float('inf'):
+        raise argparse.ArgumentTypeError(f'{text!r}: expected 0 <= T0 < T1')
+    return t0, t1
+
+
+def _check_window(window, end, what):
+    """A --window that starts before ``end`` (s), the last time of ``what``."""
+    if window is not None and window[0] >= end:
+        raise ParameterError(f'--window {window[0]:g},{window[1]:g}: {what} ends at {end:g} s')
 
 
 def _runs(args, scenario):
@@ -253,7 +317,7 @@ def _report(args, scenario, results, extra):
     if args.plot:
         from .plots import PlotContext, comparison_plot
         comparison_plot(args.plot, PlotContext.of(scenario.plant, scenario.vehicle),
-                        {name: snaps for name, (snaps, _) in results.items()}, _window(args),
+                        {name: snaps for name, (snaps, _) in results.items()}, args.window,
                         title=f'{scenario.name} ({scenario.plant["vehicle"]} vehicle)')
     if args.json:
         print(json.dumps({'scenario': str(scenario.path), 'metrics': metrics, **extra}, indent=1))
@@ -269,6 +333,7 @@ def cmd_offline(args):
     from ..core.scenario import build_plant, run_metrics
     from ..core.simulate import run
     scenario = Scenario(args.scenario, args.overrides)
+    _check_window(args.window, scenario.plant['duration'], 'the run')
     results = {}
     for label, names in _runs(args, scenario).items():
         snapshots = run(build_plant(scenario.plant, scenario.vehicle), scenario.laws(names),
@@ -281,6 +346,7 @@ def cmd_run(args):
     from pathlib import Path
     from .launcher import run_dir_for, run_graph
     scenario = Scenario(args.scenario, args.overrides)
+    _check_window(args.window, scenario.plant['duration'], 'the run')
     asked = _runs(args, scenario)
     # several controllers: one folder with a folder per controller and the comparison report
     base = Path(args.out) if args.out else (run_dir_for(scenario, 'compare') if args.compare
@@ -312,40 +378,71 @@ def cmd_run(args):
             print(f"comparison report: {extra['report']}")
 
 
+def _recorder_overrides(items):
+    """{name: value} of record's --set NAME=VALUE (or recorder_node:NAME=VALUE) items, with the
+    values read as run reads them; another node's name is refused."""
+    from ..bag.recorder import RECORDER_NODE
+    from ..config import parse_override
+    values = {}
+    for item in items:
+        target = item.split('=', 1)[0]
+        node, _, assignment = item.partition(':') if ':' in target else ('', '', item)
+        if node.strip().lstrip('/') not in ('', RECORDER_NODE):
+            raise ParameterError(f'--set {item}: record runs {RECORDER_NODE} only')
+        if '=' not in assignment:
+            raise ParameterError(f'--set expects NAME=VALUE or {RECORDER_NODE}:NAME=VALUE, got '
+                                 f'{item!r}')
+        name, value = parse_override(assignment)
+        values[name] = value
+    return values
+
+
 def cmd_record(args):
-    import os
+    from ..bag.recorder import RECORDER_NODE
+    from ..core.params import validate
     from ..nodes import recorder_node
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    values = {'output': args.output, 'topics': args.topics, 'exclude': args.exclude}
-    for item in args.overrides:
-        if '=' not in item:
-            raise ParameterError(f'--set expects NAME=VALUE, got {item!r}')
-        name, value = item.split('=', 1)
-        values[name.strip()] = value
+    _check_environment_domain()
+    values = {'topics': args.topics, 'exclude': args.exclude, 'output': args.output,
+              'overwrite': args.overwrite}
+    values = {k: v for k, v in values.items() if v not in ('', False)}
+    values.update(_recorder_overrides(args.overrides))
+    use_sim_time = bool(values.pop('use_sim_time', args.use_sim_time))
+    checked = validate(RECORDER_PARAMS, values, RECORDER_NODE)
+    if checked['output'] and os.path.lexists(checked['output']) and not checked['overwrite']:
+        raise ParameterError(f"{checked['output']} exists; name another file or add --overwrite")
     ros_args = ['--ros-args']
     for name, value in values.items():
-        if value != '':
-            ros_args += ['-p', f'{name}:={value}']
-    if args.use_sim_time:
+        ros_args += ['-p', f"{name}:={str(value).lower() if isinstance(value, bool) else value}"]
+    if use_sim_time:
         ros_args += ['-p', 'use_sim_time:=true']
     recorder_node.main(args=ros_args)
 
 
 def cmd_replay(args):
-    import os
     import rclpy
     from ..bag.reader import open_recording
     from .replay import ReplayOptions, parse_remaps, play
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    _check_environment_domain()
     try:
         options = ReplayOptions(rate=args.rate, loop=args.loop, topics=comma_list(args.topics),
                                 exclude=args.exclude, remap=parse_remaps(args.remap),
                                 start_offset=args.start_offset, clock=args.clock, delay=args.delay,
-                                wait_for=comma_list(args.wait_for), progress=not args.quiet)
+                                wait_for=comma_list(args.wait_for),
+                                wait_timeout=args.wait_timeout, progress=not args.quiet)
     except ValueError as e:
         raise ParameterError(str(e)) from None
-    if options.rate <= 0:
-        raise ParameterError(f'--rate must be positive, not {options.rate:g}')
+    for option in ('rate', 'wait_timeout'):
+        value = getattr(options, option)
+        if not 0 < value < float('inf'):
+            raise ParameterError(f"--{option.replace('_', '-')} must be a positive number, not "
+                                 f'{value:g}')
+    for option in ('delay', 'start_offset', 'clock'):
+        value = getattr(options, option)
+        if not 0 <= value < float('inf'):
+            raise ParameterError(f"--{option.replace('_', '-')} must be a number >= 0, not "
+                                 f'{value:g}')
     recording = open_recording(args.recording)
     for line in recording.recovery:
         print(f'warning: {line}', file=sys.stderr)
@@ -353,10 +450,13 @@ def cmd_replay(args):
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)   # Ctrl-C: KeyboardInterrupt
     try:
         sent = play(recording, options)
+    except ValueError as e:
+        raise ParameterError(str(e)) from None
     finally:
         rclpy.try_shutdown()
     if not args.quiet:
-        print(f'replayed {sent} messages from {args.recording}', file=sys.stderr)
+        print(f'replayed {sent} message{"" if sent == 1 else "s"} from {args.recording}',
+              file=sys.stderr)
 
 
 def cmd_analyze(args):
@@ -369,8 +469,10 @@ def cmd_analyze(args):
         while label in runs:     # two recordings with the same folder name
             label += "'"
         runs[label] = run
+    _check_window(args.window, max(run.snapshots[-1].t for run in runs.values()),
+                  'the recorded run')
     metrics = {label: run.metrics for label, run in runs.items()}
-    report = write_report(runs, Path(args.plots), _window(args))[0] if args.plots else None
+    report = write_report(runs, Path(args.plots), args.window)[0] if args.plots else None
     if args.json:
         print(json.dumps({'metrics': metrics, 'recordings': {
             label: {'path': str(run.recording.path), 'complete': run.recording.complete,
@@ -487,18 +589,26 @@ def cmd_bench(args):
 def main(argv=None):
     args = build_parser().parse_args(argv)
     from .launcher import RunError
+    from .replay import ReplayError
     try:
         {'offline': cmd_offline, 'run': cmd_run, 'faults': cmd_faults, 'record': cmd_record,
          'replay': cmd_replay, 'analyze': cmd_analyze, 'lqr': cmd_lqr, 'bicycle': cmd_bicycle,
          'params': cmd_params,
          'bench': cmd_bench}[args.command](args)
-    except (ParameterError, DesignError, RunError, RecordingError) as e:
+        sys.stdout.flush()
+    except (ParameterError, DesignError, RunError, RecordingError, ReplayError) as e:
         print(f'chassis-lab {args.command}: error: {e}', file=sys.stderr)
-        sys.exit(1 if isinstance(e, (RunError, RecordingError)) else 2)
+        sys.exit(2 if isinstance(e, (ParameterError, DesignError)) else 1)
     except KeyboardInterrupt:
         print(f'chassis-lab {args.command}: interrupted; every node started was stopped',
               file=sys.stderr)
         sys.exit(130)
+    except BrokenPipeError:
+        # The reader of our output has gone (`chassis-lab analyze ... | head`): as a tool killed by
+        # SIGPIPE would, stop quietly; stdout goes to /dev/null so that the interpreter's final
+        # flush does not fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        sys.exit(128 + signal.SIGPIPE)
 
 
 if __name__ == '__main__':
