@@ -1,0 +1,114 @@
+"""Every chassis-lab subcommand given a missing file, a folder where a file is expected, an
+unknown option and an out-of-range value: exit code 2 (usage) or 1 (runtime) and one line on
+stderr that names the problem; nothing starts, nothing is written to stdout."""
+import contextlib
+import io
+import subprocess
+
+import pytest
+
+from chassis_lab.tools import cli
+from conftest import SCENARIOS
+from rosgraph import chassis_lab_process
+
+BUMP = str(SCENARIOS / 'bump_80kmh.yaml')
+LANE = str(SCENARIOS / 'dry_lane_change_30ms.yaml')
+
+
+def subcommands():
+    return sorted(cli.build_parser().commands)
+
+
+def run_cli(args):
+    """(exit code, stdout, stderr) of chassis-lab ``args`` in this process."""
+    out, err = io.StringIO(), io.StringIO()
+    code = 0
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            cli.main([str(a) for a in args])
+        except SystemExit as e:
+            code = e.code
+    return code, out.getvalue(), err.getvalue()
+
+
+#: per subcommand: {case: (arguments, words the message must hold)}; 'file' and 'folder' cases
+#: name a path where a file is expected, {missing} and {folder} filled in per test
+CASES = {
+    'run': {'missing file': (['{missing}'], 'not found'),
+            'folder': (['{folder}'], 'Is a directory'),
+            'unknown option': ([BUMP, '--fast'], 'unrecognized arguments: --fast'),
+            'out of range': ([BUMP, '--set', 'duration=-1'], "'duration'"),
+            'plot file folder': ([BUMP, '--plot', '{folder}'], 'is a folder'),
+            'domain id': ([BUMP, '--domain-id', '102'], 'outside 0-101')},
+    'offline': {'missing file': (['{missing}'], 'not found'),
+                'folder': (['{folder}'], 'Is a directory'),
+                'unknown option': ([BUMP, '--fast'], 'unrecognized arguments: --fast'),
+                'out of range': ([BUMP, '--set', 'dt=1'], "'dt'"),
+                'window': ([BUMP, '--window', '3,1'], 'T0 < T1')},
+    'faults': {'missing file': (['{missing}'], 'not found'),
+               'folder': (['{folder}'], 'Is a directory'),
+               'unknown option': ([LANE, '--fast'], 'unrecognized arguments: --fast'),
+               'out of range': ([LANE, '--onsets', '99'], 'the run ends at'),
+               'jobs': ([LANE, '--jobs', '0'], 'whole number >= 1')},
+    'lqr': {'missing file': (['{missing}'], 'not found'),
+            'folder': (['{folder}'], 'Is a directory'),
+            'unknown option': (['--fast'], 'unrecognized arguments: --fast'),
+            'out of range': (['--set', 'lqr.w_r1=-1'], "'lqr.w_r1'"),
+            'node form': (['--set', 'suspension_lqr_node:lqr.w_rx=1'], "no 'lqr.w_rx'")},
+    'record': {'existing file': (['-o', '{existing}'], 'exists'),
+               'folder': (['-o', '{folder}'], 'exists'),
+               'unknown option': (['--fast'], 'unrecognized arguments: --fast'),
+               'out of range': (['--set', 'chunk_size=5'], "'chunk_size'"),
+               'unknown name': (['--set', 'nonexist=1'], 'unknown parameter'),
+               'other node': (['--set', 'plant_node:dt=1'], 'recorder_node only')},
+    'replay': {'missing file': (['{missing}'], 'no such file'),
+               'folder': (['{folder}'], 'no metadata.yaml and no .mcap file'),
+               'unknown option': (['{existing}', '--fast'], 'unrecognized arguments: --fast'),
+               'out of range': (['{existing}', '--rate', '-1'], 'not a positive number')},
+    'analyze': {'missing file': (['{missing}'], 'no such file'),
+                'folder': (['{folder}'], 'no metadata.yaml and no .mcap file'),
+                'unknown option': (['{existing}', '--fast'], 'unrecognized arguments: --fast'),
+                'out of range': (['{existing}', '--window=-1,2'], 'T0 < T1'),
+                'plots into a file': (['{existing}', '--plots', '{existing}'], 'is a file')},
+    'bicycle': {'plot file folder': (['--plot', '{folder}'], 'is a folder'),
+                'plot file missing folder': (['--plot', '{missing}/b.png'], 'no folder'),
+                'unknown option': (['--fast'], 'unrecognized arguments: --fast'),
+                'out of range': (['--speed', '-3'], 'not a positive number')},
+    'params': {'unknown node': (['no_node'], 'no node no_node'),
+               'unknown option': (['--fast'], 'unrecognized arguments: --fast')},
+    'bench': {'unknown option': (['--fast'], 'unrecognized arguments: --fast'),
+              'out of range': (['--duration', '0'], 'not a positive number')},
+}
+
+
+def test_every_subcommand_has_cases():
+    assert sorted(CASES) == subcommands()
+
+
+@pytest.mark.parametrize('command, case', [(c, k) for c, cases in CASES.items() for k in cases])
+def test_a_bad_argument_is_one_line_and_exit_1_or_2(tmp_path, command, case):
+    args, words = CASES[command][case]
+    existing = tmp_path / 'existing.mcap'
+    existing.write_bytes(b'\x89MCAP0\r\n')
+    (tmp_path / 'folder').mkdir()
+    fill = {'missing': tmp_path / 'no_such_file.yaml', 'folder': tmp_path / 'folder',
+            'existing': existing}
+    args = [a.format(**fill) for a in args]
+    code, out, err = run_cli([command, *args])
+    assert code in (1, 2), (code, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f'chassis-lab {command}: error: '), err
+    assert words in lines[0], lines[0]
+    assert out == ''
+    assert existing.read_bytes() == b'\x89MCAP0\r\n'      # nothing overwritten
+
+
+@pytest.mark.parametrize('args, code', [(['params'], 141), (['lqr', '--json'], 141),
+                                        (['--help'], 0)])     # argparse ignores a closed pipe
+def test_a_closed_output_pipe_ends_quietly(args, code):
+    """`chassis-lab params | head -1` with the reader gone before the first write: no
+    BrokenPipeError traceback, and the exit status of a tool ended by SIGPIPE."""
+    proc = chassis_lab_process(*args, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=60) == code and err == '', err
