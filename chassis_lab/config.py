@@ -103,7 +103,12 @@ def parse_override(text):
     if '=' not in text:
         raise ParameterError(f'--set expects NAME=VALUE, got {text!r}')
     name, raw = text.split('=', 1)
-    value = yaml.safe_load(raw)
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError as e:
+        problem = getattr(e, 'problem', None) or type(e).__name__
+        raise ParameterError(f'--set {text}: the value is not valid YAML ({problem}); quote a '
+                             "string: NAME='...'") from None
     if isinstance(value, str):
         try:
             value = float(value)   # YAML 1.1 reads 1e6 (no dot) as a string

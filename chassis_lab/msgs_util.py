@@ -163,13 +163,18 @@ def state_layout(msg):
 
 
 def decode_state(msg):
-    """A :class:`Snapshot` (step unknown: −1) from a vehicle/state message; checks the layout."""
+    """A :class:`Snapshot` (step unknown: −1) from a vehicle/state message; MessageError when its
+    layout is not a model's or a value is not finite (a plant never publishes one)."""
     model = state_layout(msg)
     n = len(msg.name)
     if not (len(msg.position) == len(msg.velocity) == len(msg.effort) == n):
         raise MessageError(f'vehicle/state arrays must each have {n} entries')
     # array.array from rclpy, lists from a schema-driven decoder: both become float arrays
     pos, vel, eff = (np.asarray(a, dtype=float) for a in (msg.position, msg.velocity, msg.effort))
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)) and np.all(np.isfinite(eff))):
+        bad = [n for n, p, v, e in zip(msg.name, pos, vel, eff)
+               if not (math.isfinite(p) and math.isfinite(v) and math.isfinite(e))]
+        raise MessageError(f'vehicle/state has non-finite values at {", ".join(bad)}')
     i = N_DOF if model != 'handling' else 0      # index of body_x
     snap = Snapshot(step=-1, stamp_ns=time_to_ns(msg.header.stamp), distance=float(pos[i]),
                     speed=float(vel[i]), road=pos[-8:-4].copy(), road_rate=vel[-8:-4].copy(),
@@ -187,12 +192,19 @@ def decode_state(msg):
     return snap
 
 
-def decode_states(msgs):
+def decode_states(msgs, refused=None):
     """Snapshots of vehicle/state messages in time order, each stamp once (the plant re-sends a
-    state it waits on, and a re-sent state is the same state)."""
+    state it waits on, and a re-sent state is the same state). A message that is not a state
+    raises MessageError or, given a ``refused`` list, has its error appended there."""
     by_stamp = {}
     for msg in msgs:
-        snap = decode_state(msg)
+        try:
+            snap = decode_state(msg)
+        except MessageError as e:
+            if refused is None:
+                raise
+            refused.append(str(e))
+            continue
         by_stamp[snap.stamp_ns] = snap
     return [by_stamp[k] for k in sorted(by_stamp)]
 

@@ -5,7 +5,7 @@ trips exactly."""
 import math
 
 from geometry_msgs.msg import WrenchStamped
-from hypothesis import assume, given, strategies as st
+from hypothesis import assume, example, given, strategies as st
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
@@ -247,6 +247,7 @@ def test_set_text_parses_or_is_refused(text):
 
 @given(st.lists(set_text, max_size=3), st.sampled_from(['bump_80kmh', 'dry_lane_change_30ms_outage',
                                                         'full_graph_iso3888_rough_outage']))
+@example(['lqr.q_tyre=5000000000'], 'full_graph_iso3888_rough_outage')  # an ill-conditioned Riccati
 def test_a_scenario_with_any_overrides_builds_or_is_refused(overrides, scenario):
     try:
         s = Scenario(SCENARIOS / f'{scenario}.yaml', overrides)

@@ -91,7 +91,11 @@ def lqr(A, B, Q, R, N=None):
     if not is_detectable(A - B @ R_inv @ N.T, C):
         raise DesignError('(Q - N R^-1 N^T, A - B R^-1 N^T) is not detectable: an unstable mode '
                           'is not seen by the cost, so no stabilising solution exists')
-    S = solve_continuous_are(A, B, Q, R, s=N)
+    try:
+        S = solve_continuous_are(A, B, Q, R, s=N)
+    except (ValueError, np.linalg.LinAlgError) as e:     # weights too far apart in scale
+        raise DesignError(f'the Riccati equation is too ill-conditioned to solve ({e}); bring '
+                          'the weights closer in scale') from None
     K = R_inv @ (B.T @ S + N.T)
     return LQRResult(K=K, S=S, poles=np.linalg.eigvals(A - B @ K), Q=Q, R=R, N=N)
 

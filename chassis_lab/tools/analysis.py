@@ -118,14 +118,28 @@ def load_run(path, vehicle=None, label=None):
         from ..config import load_vehicle
         recorded_vehicle = load_vehicle(vehicle)
     elif rec.topics.get(DESCRIPTION_TOPIC) and rec.topics[DESCRIPTION_TOPIC].count:
-        plant, recorded_vehicle = mu.decode_description(rec.decoded(DESCRIPTION_TOPIC)[-1][1])
+        descriptions = rec.decoded(DESCRIPTION_TOPIC)
+        try:
+            if not descriptions:
+                raise mu.MessageError('no message decodes')
+            plant, recorded_vehicle = mu.decode_description(descriptions[-1][1])
+        except mu.MessageError as e:
+            raise RecordingError(f'{path}: its {DESCRIPTION_TOPIC} is unreadable ({e}); name the '
+                                 'vehicle (--vehicle thesis)') from None
     else:
         raise RecordingError(f'{path}: no {DESCRIPTION_TOPIC} recorded; name the vehicle '
                              '(--vehicle thesis)')
-    messages = [msg for _, msg in rec.decoded(STATE_TOPIC)]
-    plant = dict(plant, model=plant.get('model', mu.state_layout(messages[0])))
-    return RecordedRun(label or label_of(path), rec, recorded_vehicle, plant,
-                       mu.decode_states(messages))
+    messages, refused = [msg for _, msg in rec.decoded(STATE_TOPIC)], []
+    snapshots = mu.decode_states(messages, refused=refused)
+    if refused:
+        rec.recovery.append(f'{STATE_TOPIC}: {len(refused)} messages are not chassis_lab states; '
+                            f'left out (first: {refused[0]})')
+    if not snapshots:
+        raise RecordingError(f'{path}: none of its {STATE_TOPIC} messages is a chassis_lab state')
+    first = snapshots[0]
+    layout = 'ride' if first.h is None else 'handling' if first.x is None else 'full'
+    plant = dict(plant, model=plant.get('model', layout))
+    return RecordedRun(label or label_of(path), rec, recorded_vehicle, plant, snapshots)
 
 
 def recording_summary(run):

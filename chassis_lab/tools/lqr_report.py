@@ -46,9 +46,11 @@ def lqr_report(config=None, overrides=(), as_json=False):
         }, indent=1)
     lines = [f"LQR gain K (u = -K x), vehicle '{values['vehicle']}', in units of 1e4",
              'rows: thesis corners 1 FR, 2 FL, 3 RR, 4 RL; columns: thesis states', '']
-    lines.append('      ' + ''.join(f'{s:>8s}' for s in THESIS_STATES))
-    for name, corner, row in zip(THESIS_INPUTS, THESIS_CORNER_ORDER, K_thesis / 1e4):
-        lines.append(f'{name} {corner:2s}' + ''.join(f'{v:8.4f}' for v in row))
+    cells = [[f'{v:.4f}' for v in row] for row in K_thesis / 1e4]
+    col = max(8, 1 + max(len(c) for row in cells for c in row))    # columns never run together
+    lines.append('      ' + ''.join(f'{s:>{col}s}' for s in THESIS_STATES))
+    for name, corner, row in zip(THESIS_INPUTS, THESIS_CORNER_ORDER, cells):
+        lines.append(f'{name} {corner:2s}' + ''.join(f'{c:>{col}s}' for c in row))
     lines += ['', 'weights: ' + ', '.join(f'{k[4:]} = {v:g}' for k, v in lqr_weights.items()), '',
               'modes named by shape (shares of kinetic energy; bounce: an axle\'s wheels in phase, '
               'tramp: in opposite phase),', 'open and closed loop paired by shape (MAC):', '']
