@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from hypothesis import HealthCheck, Phase, given, settings, strategies as st
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -249,3 +250,68 @@ def test_lockstep_waits_for_the_required_answers_too(tmp_path):
     assert plant.returncode == 1
     assert sorted(set(stamps)) == [k * 1_000_000 for k in range(6)]     # stalled at t = 5 ms
     assert 'fdd/faults (from test_observer)' in log
+
+
+@settings(max_examples=1, phases=[Phase.generate], suppress_health_check=list(HealthCheck))
+@given(data=st.data())
+def test_generated_malformed_commands_on_both_topics_are_dropped_and_never_applied(tmp_path, data):
+    """The full car in lockstep, this test as both its controllers: before each of the first
+    320 valid answers it sends one malformed command (hypothesis: wrong names or lengths, NaN,
+    inf, huge and denormal efforts, any stamp — here the state's, so it would be taken if it
+    were accepted), alternating between suspension/force_cmd and dyc/torque_cmd. Every one is
+    dropped and counted, and the states equal the offline runner's under the valid commands
+    alone, so none was integrated."""
+    from chassis_lab.core import handling as hm
+    from strategies import malformed_command
+    bad = data.draw(st.lists(malformed_command, min_size=40, max_size=40))
+    scenario = Scenario(SCENARIOS / 'full_graph_iso3888_rough_outage.yaml', ['duration=0.4'])
+    topics = ('suspension/force_cmd', 'dyc/torque_cmd')
+    values = dict(scenario.plant, required_commands=','.join(topics), min_state_subscribers=1)
+    states, diagnostics, sent = [], [], [0]
+
+    def force_law(snap):
+        return -2000.0 * snap.x[7:11]
+
+    def torque_law(snap):
+        return -5.0 * (snap.h[hm.OMEGA] - snap.h[hm.OMEGA].mean())
+    with graph_node('test_fuzzer') as (node, ex), node_processes(tmp_path, {'plant_node': values}) as (procs, params):
+        pubs = [node.create_publisher(JointState, t, QOS) for t in topics]
+        node.create_subscription(DiagnosticArray, 'diagnostics', diagnostics.append, 100)
+        answered = set()
+
+        def on_state(msg):
+            states.append(msg)
+            snap = mu.decode_state(msg)
+            if snap.stamp_ns in answered:
+                return
+            answered.add(snap.stamp_ns)
+            if sent[0] < 8 * len(bad):
+                m = bad[sent[0] % len(bad)]
+                m.header.stamp = msg.header.stamp
+                pubs[sent[0] % 2].publish(m)
+                sent[0] += 1
+            pubs[0].publish(mu.encode_corner_command(snap.stamp_ns, force_law(snap)))
+            pubs[1].publish(mu.encode_corner_command(snap.stamp_ns, torque_law(snap)))
+        node.create_subscription(JointState, 'vehicle/state', on_state, QOS)
+        plant = procs.start('plant_node', [params])
+        assert spin_until(ex, lambda: plant.poll() is not None, 120), 'plant did not finish'
+        spin_until(ex, lambda: any(s.message.startswith('finished') for d in diagnostics for s in d.status), 5)
+        assert plant.returncode == 0, procs.log_tail('plant_node')
+
+    graph = {s.stamp_ns: s for s in mu.decode_states(states)}
+
+    class Force:
+        command = staticmethod(force_law)
+
+    class Torque:
+        command = staticmethod(torque_law)
+    offline = simulate.run(build_plant(scenario.plant, scenario.vehicle),
+                           {'suspension': Force(), 'torque': Torque()})
+    assert sorted(graph) == [s.stamp_ns for s in offline]
+    last = offline[-1]
+    assert np.all(np.isfinite(graph[last.stamp_ns].x)) and np.all(np.isfinite(graph[last.stamp_ns].h))
+    assert max(np.max(np.abs(graph[s.stamp_ns].x - s.x)) for s in offline) <= 1e-9
+    assert max(np.max(np.abs(graph[s.stamp_ns].h - s.h)) for s in offline) <= 1e-9
+    final = [s for d in diagnostics for s in d.status if s.message.startswith('finished')][-1]
+    dropped = int({kv.key: kv.value for kv in final.values}['dropped'])
+    assert dropped == sent[0] == 320

@@ -59,7 +59,7 @@ def _topic_args(p):
 
 
 def build_parser():
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog='chassis-lab', formatter_class=argparse.RawDescriptionHelpFormatter,
         description='Vehicle chassis control research on a ROS 2 node graph.', epilog=EPILOG)
     sub = parser.add_subparsers(dest='command', required=True)
@@ -107,7 +107,7 @@ def build_parser():
                      help=f"fault kinds as in plant_node's faults (default {','.join(FAULT_KINDS)})")
     flt.add_argument('--wheels', default='fl,fr,rl,rr', metavar='W1,W2,...',
                      help='wheels (default all four)')
-    flt.add_argument('--jobs', type=int, default=None,
+    flt.add_argument('--jobs', type=_count, default=None,
                      help='processes to run the cases on (default: one per core)')
     _set_arg(flt, 'as for run, e.g. fdd_node:fdd.threshold=0.1 or duration=5')
     flt.add_argument('--markdown', action='store_true', help='print a Markdown table')
@@ -151,22 +151,22 @@ def build_parser():
                          'controller on recorded data: replay --topics vehicle/state and start '
                          'the controller node.')
     rep.add_argument('recording', help='an .mcap file or a bag directory with metadata.yaml')
-    rep.add_argument('--rate', type=float, default=1.0, help='speed factor (default 1)')
+    rep.add_argument('--rate', type=_positive, default=1.0, help='speed factor (default 1)')
     rep.add_argument('--loop', action='store_true', help='play again from the start until Ctrl-C')
     _topic_args(rep)
     rep.add_argument('--remap', action='append', default=[], metavar='OLD:=NEW',
                      help='publish a recorded topic under another name; repeatable')
-    rep.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+    rep.add_argument('--start-offset', type=_non_negative, default=0.0, metavar='S',
                      help='skip this many seconds from the start of the recording')
-    rep.add_argument('--clock', type=float, nargs='?', const=100.0, default=0.0, metavar='HZ',
+    rep.add_argument('--clock', type=_positive, nargs='?', const=100.0, default=0.0, metavar='HZ',
                      help='publish clock with the recording\'s log time, at most HZ times a '
                      'second of log time (default 100); the recorded clock is then not replayed')
-    rep.add_argument('--delay', type=float, default=1.0, metavar='S',
+    rep.add_argument('--delay', type=_non_negative, default=1.0, metavar='S',
                      help='wait this long for subscribers to connect before playing (default 1)')
     rep.add_argument('--wait-for', default='', metavar='A,B,...',
                      help='instead of --delay, start once these topics have a subscriber (each '
                      'must be among the topics replayed)')
-    rep.add_argument('--wait-timeout', type=float, default=30.0, metavar='S',
+    rep.add_argument('--wait-timeout', type=_positive, default=30.0, metavar='S',
                      help='with --wait-for: give up (exit 1, nothing replayed) after this many '
                      'seconds without a subscriber (default 30)')
     rep.add_argument('--quiet', action='store_true', help='no progress output')
@@ -200,10 +200,10 @@ def build_parser():
     bic.add_argument('--weighting', default='planned', choices=('planned', 'time_varying',
                      'lateral'), help='how the weighted reference sets sigma (default planned: '
                      'from the planned manoeuvre)')
-    bic.add_argument('--speed', type=float, default=25.0, help='m/s (default 25)')
-    bic.add_argument('--amplitude', type=float, default=0.08, help='steering amplitude, rad '
+    bic.add_argument('--speed', type=_positive, default=25.0, help='m/s (default 25)')
+    bic.add_argument('--amplitude', type=_positive, default=0.08, help='steering amplitude, rad '
                      '(default 0.08)')
-    bic.add_argument('--beta-max', type=float, default=BETA_MAX_2DOF, help='side-slip limit, rad '
+    bic.add_argument('--beta-max', type=_positive, default=BETA_MAX_2DOF, help='side-slip limit, rad '
                      f"(default {BETA_MAX_2DOF:g}, the 2-DOF chapter's 2 degrees)")
     bic.add_argument('--plot', default=None, metavar='PNG', type=_figure_file,
                      help='save steering, yaw rate with references, side slip and yaw moment')
@@ -217,10 +217,42 @@ def build_parser():
                      help='node names (default: every node): ' + ', '.join(sorted(node_schemas())))
 
     bench = sub.add_parser('bench', help='measure offline, lockstep and real-time performance')
-    bench.add_argument('--duration', type=float, default=5.0,
+    bench.add_argument('--duration', type=_positive, default=5.0,
                        help='simulated seconds per graph measurement (default 5)')
     bench.add_argument('--json', action='store_true', help='print the results as JSON')
+    parser.commands = sub.choices
     return parser
+
+
+class _Parser(argparse.ArgumentParser):
+    """A usage error is one line on stderr (exit 2), pointing to --help."""
+
+    def error(self, message):
+        self.exit(2, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
+
+
+def _number(text, ok, what):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not ok(value):
+        raise argparse.ArgumentTypeError(f'{text} is not {what}')
+    return value
+
+
+def _positive(text):
+    return _number(text, lambda v: 0 < v < float('inf'), 'a positive number')
+
+
+def _non_negative(text):
+    return _number(text, lambda v: 0 <= v < float('inf'), 'a number >= 0')
+
+
+def _count(text):
+    value = _number(text, lambda v: v >= 1 and v.is_integer() and v < float('inf'),
+                    'a whole number >= 1')
+    return int(value)
 
 
 def _domain_id(text):
@@ -433,16 +465,6 @@ def cmd_replay(args):
                                 wait_timeout=args.wait_timeout, progress=not args.quiet)
     except ValueError as e:
         raise ParameterError(str(e)) from None
-    for option in ('rate', 'wait_timeout'):
-        value = getattr(options, option)
-        if not 0 < value < float('inf'):
-            raise ParameterError(f"--{option.replace('_', '-')} must be a positive number, not "
-                                 f'{value:g}')
-    for option in ('delay', 'start_offset', 'clock'):
-        value = getattr(options, option)
-        if not 0 <= value < float('inf'):
-            raise ParameterError(f"--{option.replace('_', '-')} must be a number >= 0, not "
-                                 f'{value:g}')
     recording = open_recording(args.recording)
     for line in recording.recovery:
         print(f'warning: {line}', file=sys.stderr)
@@ -537,8 +559,6 @@ def cmd_faults(args):
 def cmd_bicycle(args):
     from dataclasses import replace
     from ..core import bicycle_smc as bs
-    if not (args.speed > 0 and args.amplitude > 0 and args.beta_max > 0):
-        raise ParameterError('--speed, --amplitude and --beta-max must be > 0')
     driver = replace(bs.LANE_CHANGE, amplitude=args.amplitude)
     runs = bs.lane_change_study(v=args.speed, driver=driver, beta_max=args.beta_max,
                                 weighting=args.weighting)
@@ -587,7 +607,24 @@ def cmd_bench(args):
 
 
 def main(argv=None):
-    args = build_parser().parse_args(argv)
+    try:
+        _main(argv)
+    except BrokenPipeError:
+        # The reader of our output has gone (`chassis-lab analyze ... | head`): as a tool killed by
+        # SIGPIPE would, stop quietly; stdout goes to /dev/null so that the interpreter's final
+        # flush does not fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        sys.exit(128 + signal.SIGPIPE)
+
+
+def _main(argv):
+    parser = build_parser()
+    try:
+        args, extra = parser.parse_known_args(argv)
+    finally:
+        sys.stdout.flush()     # --help's text: a closed pipe shows here
+    if extra:      # said by the subcommand, whose --help lists what it takes
+        parser.commands[args.command].error(f'unrecognized arguments: {" ".join(extra)}')
     from .launcher import RunError
     from .replay import ReplayError
     try:
@@ -603,12 +640,6 @@ def main(argv=None):
         print(f'chassis-lab {args.command}: interrupted; every node started was stopped',
               file=sys.stderr)
         sys.exit(130)
-    except BrokenPipeError:
-        # The reader of our output has gone (`chassis-lab analyze ... | head`): as a tool killed by
-        # SIGPIPE would, stop quietly; stdout goes to /dev/null so that the interpreter's final
-        # flush does not fail again.
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        sys.exit(128 + signal.SIGPIPE)
 
 
 if __name__ == '__main__':
