@@ -88,18 +88,46 @@ class PlantNode(LeanNode):
         missing = self.incomplete()
         if not missing:
             self.startup_timer.cancel()
-            self.get_logger().info('graph complete: run started')
             self.run_started = time.monotonic()
             self.publish_step()
-            if self.realtime:
-                self.create_timer(1.0 / self.values['realtime_rate'], self.realtime_tick)
+            if self.realtime and self.topics:
+                # Seeing a controller's publisher does not mean its first commands reach us
+                # (or our first states reach it) yet: offer the first state again until every
+                # command topic has answered it, so that no run starts with lost commands.
+                self.get_logger().info('graph complete: waiting for a first command on '
+                                       + ', '.join(self.topics))
+                self.handshake_timer = self.create_timer(0.02, self.await_first_commands)
+            elif self.realtime:
+                self.start_realtime()
             elif self.topics or self.answers:
                 self.create_timer(0.05, self.lockstep_watchdog)
             else:
                 self.create_timer(0.001, self.free_run)
+            if not self.realtime:
+                self.get_logger().info('graph complete: run started')
         elif time.monotonic() - self.started > self.values['startup_timeout']:
             self.fail(f'graph incomplete after {self.values["startup_timeout"]} s: '
                       + '; '.join(missing))
+
+    def await_first_commands(self):
+        """Real time: start once every command topic has delivered a command; until then
+        re-send the first state."""
+        silent = [t for t in self.topics if self.held[t][0] is None]
+        if not silent:
+            self.handshake_timer.cancel()
+            self.start_realtime()
+        elif time.monotonic() - self.started > self.values['startup_timeout']:
+            self.handshake_timer.cancel()
+            self.fail(f'no command on {", ".join(silent)} within '
+                      f'{self.values["startup_timeout"]} s of the start')
+        else:
+            self.state_pub.publish(self.state_msg)
+            self.counts['resent'] += 1
+
+    def start_realtime(self):
+        self.get_logger().info('graph complete: run started')
+        self.run_started = time.monotonic()
+        self.create_timer(1.0 / self.values['realtime_rate'], self.realtime_tick)
 
     def incomplete(self):
         """What the start still waits for: a publisher on every required command topic, enough
