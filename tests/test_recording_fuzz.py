@@ -34,6 +34,13 @@ from test_bag import FIXTURES
 CHUNK_BYTES = 8192
 
 
+class Sample(tuple):
+    """(path, bytes, chunks) with a short repr: hypothesis prints its arguments on a failure."""
+
+    def __repr__(self):
+        return f'Sample({self[0]}, {len(self[1])} bytes, {len(self[2])} chunks)'
+
+
 @pytest.fixture(scope='module')
 def recording(tmp_path_factory):
     """A closed chassis_lab recording of a short offline run (description and every state) in
@@ -61,7 +68,7 @@ def recording(tmp_path_factory):
         chunks.append((index.chunk_start_offset, index.chunk_start_offset + index.chunk_length,
                        sum(isinstance(r, Message) for r in records)))
     assert len(chunks) >= 5 and sum(n for *_, n in chunks) == len(snapshots) + 1
-    return path, data, chunks
+    return Sample((path, data, chunks))
 
 
 def messages_of(data, tmp_path, name='cut.mcap'):
@@ -112,7 +119,7 @@ def test_a_recording_cut_anywhere_reads_what_precedes_the_cut(recording, tmp_pat
 
 
 @given(st.data())
-def test_a_flipped_byte_loses_at_most_what_follows_it(recording, tmp_path_factory, data):
+def test_a_flipped_byte_loses_at_most_its_chunk(recording, tmp_path_factory, data):
     path, raw, chunks = recording
     tmp = tmp_path_factory.mktemp('flip')
     at = data.draw(st.integers(8, len(raw) - 1))
@@ -125,10 +132,26 @@ def test_a_flipped_byte_loses_at_most_what_follows_it(recording, tmp_path_factor
     whole = {(m.topic, m.log_ns, m.data) for m in open_recording(path).messages}
     got = [(m.topic, m.log_ns, m.data) for m in rec.messages]
     assert set(got) <= whole and len(got) == len(set(got))     # nothing invented, nothing twice
-    assert len(got) >= whole_chunks_before(chunks, at)
-    inside_chunk = any(start <= at < end for start, end, _ in chunks)
-    if inside_chunk and len(got) < len(whole):
+    # at most the messages of the chunk the byte is in are lost: the other chunks are found again
+    # (by their CRC after the damage, or where the summary's chunk index says they are)
+    in_chunk = [n for start, end, n in chunks if start <= at < end]
+    assert len(got) >= len(whole) - sum(in_chunk)
+    if len(got) < len(whole):
         assert rec.recovery
+
+
+def test_damaged_record_lengths_lose_only_their_chunk(recording, tmp_path):
+    """A flipped byte in the header's record length, or in a chunk's: reading goes on at the next
+    intact chunk (found by its CRC), and what was skipped is said."""
+    path, data, chunks = recording
+    total = sum(n for *_, n in chunks)
+    for at, lost in [(9 + 3, 0), (chunks[2][0] + 1 + 5, chunks[2][2]),
+                     (chunks[-2][0] + 1 + 2, chunks[-2][2])]:
+        damaged = bytearray(data)
+        damaged[at] ^= 0x10
+        rec, error = messages_of(bytes(damaged), tmp_path)
+        assert rec is not None, error
+        assert len(rec.messages) == total - lost and any('damaged' in r for r in rec.recovery)
 
 
 @pytest.mark.parametrize('content', [b'', b'\x89', b'\x89MCAP0\r', b'\x89MCAP0\r\n',
@@ -239,4 +262,4 @@ def test_replay_of_a_cut_recording_plays_what_is_readable_and_says_so(recording,
     _, err = proc.communicate(timeout=60)
     n = whole_chunks_before(chunks, chunks[2][1] + 3)
     assert proc.returncode == 0, err
-    assert 'not closed by its writer' in err and f'replayed {n} messages' in err
+    assert 'cut short' in err and f'replayed {n} messages' in err

@@ -5,11 +5,17 @@ Files are read front to back, so a recording whose writer was killed (no summary
 cut short) reads up to its last complete chunk; :attr:`Recording.recovery` says what was kept.
 """
 from dataclasses import dataclass, field
+import io
+import mmap
 from pathlib import Path
 
 from mcap.writer import MCAP0_MAGIC
-from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd, Footer,
+                          Header, Message, MessageIndex, Metadata, MetadataIndex, Schema,
+                          Statistics, SummaryOffset)
+from mcap.stream_reader import breakup_chunk
 import yaml
 
 from .qos import load_profiles
@@ -155,19 +161,57 @@ def open_recording(path):
 
 
 def _what(e):
-    """What went wrong, in a few words: the file ends inside a record, or the exception's type and
-    text ('struct.error: unpack requires ...')."""
-    if type(e).__name__ in ('EndOfFile', 'RecordLengthLimitExceeded', 'EOFError'):
-        return 'the file ends inside a record'
+    """The exception's type and text ('struct.error: unpack requires ...'), or its type alone."""
     text = str(e).strip()
     return f'{type(e).__name__}: {text}' if text else type(e).__name__
 
 
-def _records(stream, size):
-    """The top-level records of an MCAP stream, chunks whole. Records may not claim more bytes
-    than the file has (a flipped length byte would otherwise ask for gigabytes)."""
-    return StreamReader(stream, emit_chunks=True, validate_crcs=True,
-                        record_size_limit=max(size, 1)).records
+#: every record type of MCAP version 0, parsed (so that damaged bytes are noticed) whether the
+#: reader takes it or not (indexes, statistics, attachments); opcodes 0x80-0xFF are private records
+#: and skipped, any other opcode is damage
+_RECORD_TYPES = {Opcode.HEADER: Header, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
+                 Opcode.MESSAGE: Message, Opcode.CHUNK: Chunk, Opcode.METADATA: Metadata,
+                 Opcode.FOOTER: Footer, Opcode.MESSAGE_INDEX: MessageIndex,
+                 Opcode.CHUNK_INDEX: ChunkIndex, Opcode.ATTACHMENT: Attachment,
+                 Opcode.ATTACHMENT_INDEX: AttachmentIndex, Opcode.STATISTICS: Statistics,
+                 Opcode.METADATA_INDEX: MetadataIndex, Opcode.SUMMARY_OFFSET: SummaryOffset,
+                 Opcode.DATA_END: DataEnd}
+_PRIVATE_OPCODES = 0x80
+_FRAME = 9     # opcode (1 byte) and record length (8 bytes, little-endian)
+
+
+def _parse(data, at, size):
+    """(record or None for a type not taken, end offset) of the record at ``at``; ValueError when
+    its bytes are not a record (a length past the end of the file, a body that does not parse)."""
+    if size - at < _FRAME:
+        raise ValueError('the file ends inside a record')
+    opcode, end = data[at], at + _FRAME + int.from_bytes(data[at + 1:at + _FRAME], 'little')
+    if end > size:
+        raise ValueError('the file ends inside a record')
+    kind = _RECORD_TYPES.get(opcode)
+    if kind is None:
+        if opcode >= _PRIVATE_OPCODES:
+            return None, end
+        raise ValueError(f'no record has opcode {opcode:#04x}')
+    try:      # the mcap library's record parser, on bytes that may be damaged
+        return kind.read(ReadDataStream(io.BytesIO(data[at + _FRAME:end]))), end
+    except Exception as e:     # noqa: BLE001
+        raise ValueError(_what(e)) from None
+
+
+def _next_chunk(data, at, size):
+    """(offset, chunk, its records, end) of the first chunk after ``at`` that parses with a valid
+    CRC, or None: where reading goes on after damaged bytes."""
+    at = data.find(bytes([Opcode.CHUNK]), at + 1)
+    while at != -1:
+        try:
+            chunk, end = _parse(data, at, size)
+            if chunk.uncompressed_crc:    # a CRC to trust the guess by
+                return at, chunk, breakup_chunk(chunk, validate_crc=True), end
+        except Exception:     # noqa: BLE001 (not a chunk here)
+            pass
+        at = data.find(bytes([Opcode.CHUNK]), at + 1)
+    return None
 
 
 def _read_file(rec, path, bag_offers, alone=True):
@@ -181,57 +225,111 @@ def _read_file(rec, path, bag_offers, alone=True):
     except OSError as e:
         raise RecordingError(f'{path}: cannot be read ({e.strerror or _what(e)})') from None
     with stream:
-        head = stream.read(len(MCAP0_MAGIC))
-        if head != MCAP0_MAGIC:
+        if stream.read(len(MCAP0_MAGIC)) != MCAP0_MAGIC:
             raise RecordingError(f'{path}: not an MCAP file ('
-                                 + (f'{size} bytes, shorter than the MCAP magic)' if size < len(MCAP0_MAGIC)
+                                 + (f'{size} bytes, shorter than the MCAP magic)'
+                                    if size < len(MCAP0_MAGIC)
                                     else 'it does not start with the MCAP magic)'))
-        stream.seek(0)
-        _read_records(rec, path, _records(stream, size), bag_offers, alone)
+        if size == len(MCAP0_MAGIC):
+            raise RecordingError(f'{path}: no record after the MCAP magic')
+        with mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ) as data:
+            _read_records(rec, path, data, size, bag_offers, alone)
 
 
-def _read_records(rec, path, records, bag_offers, alone):
-    schemas, channels = {}, {}
-    chunks, lost_chunks, orphans, before = 0, [], 0, len(rec.messages)
-    ended = None
-    while ended is None:
-        # Anything the MCAP library raises while parsing means the bytes are not what they
-        # should be: the read stops there and keeps what came before.
+def _plural(n, word):
+    return f'{n} {word}{"" if n == 1 else "s"}'
+
+
+def _read_records(rec, path, data, size, bag_offers, alone):
+    """Walk the records front to back; a chunk whose CRC fails is skipped; bytes that are not a
+    record end the walk there, and it goes on at the next intact chunk, if any."""
+    schemas, channels, pending = {}, {}, []
+    chunks, lost_chunks, before = 0, 0, len(rec.messages)
+    read_at, indexed = set(), []       # where chunks were read; the summary's chunk index
+    skipped, ended = [], 'no footer'      # skipped: offsets where no readable record was
+    at = len(MCAP0_MAGIC)
+    resync_from = at    # where to look for the next intact chunk if the record at `at` is not one
+    while at < size:
         try:
-            record = next(records)
-        except StopIteration:
-            ended = 'no footer'
-            break
-        except Exception as e:     # noqa: BLE001 (third-party parser on untrusted bytes)
-            ended = _what(e)
-            break
-        parts = [record]
-        if isinstance(record, Chunk):
-            try:
-                parts = breakup_chunk(record, validate_crc=True)
-            except Exception as e:     # noqa: BLE001 (a chunk whose bytes were damaged)
-                lost_chunks.append(_what(e))
-                continue
+            record, end = _parse(data, at, size)
+            parts = [record]
+            if isinstance(record, Chunk):
+                try:
+                    parts = breakup_chunk(record, validate_crc=True)
+                    chunks += 1
+                except Exception:     # noqa: BLE001 (a chunk whose bytes were damaged)
+                    # its length may be what was damaged: look for the next chunk from here
+                    lost_chunks += 1
+                    found = _next_chunk(data, at, size)
+                    if found is None:
+                        break
+                    at, record, parts, end = found
+                    chunks += 1
+        except ValueError as e:
+            # The previous record's length may be what was damaged (it then ended inside the
+            # next record; a chunk parses and passes its CRC check with a length too long):
+            # look from its start.
+            found = _next_chunk(data, resync_from, size)
+            skipped.append(at)
+            if found is None:
+                ended = str(e)
+                break
+            at, record, parts, end = found
             chunks += 1
+        resync_from = at
+        if isinstance(record, Chunk):
+            read_at.add(at)
+        elif isinstance(record, ChunkIndex):
+            indexed.append(record.chunk_start_offset)
         for r in parts:
-            orphans += not _take(rec, r, schemas, channels, bag_offers)
+            if not _take(rec, r, schemas, channels, bag_offers):
+                pending.append(r)
+        at = end
         if isinstance(record, Footer):
             ended = 'footer'
+            break
+    # A chunk the summary indexes but the walk did not read (the bytes before it hid where it
+    # starts): read it where the index says it is.
+    for offset in indexed:
+        if offset in read_at or not len(MCAP0_MAGIC) <= offset < size:
+            continue
+        try:
+            chunk, _ = _parse(data, offset, size)
+            parts = breakup_chunk(chunk, validate_crc=True)
+        except Exception:     # noqa: BLE001 (the chunk itself is damaged)
+            continue
+        read_at.add(offset)
+        chunks += 1
+        for r in parts:
+            if not _take(rec, r, schemas, channels, bag_offers):
+                pending.append(r)
+    lost_chunks = max(lost_chunks, len(set(indexed) - read_at))
+    # Messages whose channel was defined in a lost chunk: the summary section repeats every
+    # schema and channel, so they may be known by now.
+    orphans = sum(not _take(rec, r, schemas, channels, bag_offers) for r in pending)
     kept = len(rec.messages) - before
-    if ended != 'footer' and not kept and not schemas and not chunks:
-        if alone:
-            raise RecordingError(f'{path}: no readable record after the MCAP magic ({ended})')
+    if not kept and not schemas and not chunks and alone:
+        raise RecordingError(f'{path}: no readable record after the MCAP magic ({ended})')
     lines = []
-    if ended not in ('footer', 'no footer'):
-        lines.append(f'not closed by its writer, or damaged ({ended}); recovered {kept} messages '
-                     f'in {chunks} complete chunks; what followed is lost')
+    if ended == 'the file ends inside a record' and len(skipped) == 1 and not lost_chunks:
+        lines.append(f'cut short (its recorder was killed, or the copy is incomplete): the last '
+                     f'{size - skipped[0]} bytes are not a complete record; recovered '
+                     f'{kept} messages in {_plural(chunks, "complete chunk")}')
+    elif skipped:
+        where = ', '.join(map(str, skipped[:3])) + (' …' if len(skipped) > 3 else '')
+        lines.append(f'damaged: no readable record at byte {where} ('
+                     + (f'{ended}; what followed is lost' if ended not in ('footer', 'no footer')
+                        else 'reading went on at the next intact chunk')
+                     + f'); recovered {kept} messages in {_plural(chunks, "complete chunk")}')
     elif ended == 'no footer':
-        lines.append(f'ends without a footer; recovered {kept} messages in {chunks} complete chunks')
+        lines.append(f'ends without a footer; recovered {kept} messages in '
+                     f'{_plural(chunks, "complete chunk")}')
     if lost_chunks:
-        lines.append(f'{len(lost_chunks)} damaged chunks skipped with their messages '
-                     f'(first: {lost_chunks[0]})')
+        lines.append(f'damaged: {_plural(lost_chunks, "chunk")} failed the CRC check and '
+                     f'{"was" if lost_chunks == 1 else "were"} skipped with their messages')
     if orphans:
-        lines.append(f'{orphans} records of unknown channels or schemas skipped')
+        lines.append(f'{_plural(orphans, "message")} of channels defined only in the damaged part '
+                     'skipped')
     rec.recovery += [f'{path.name}: {line}' for line in lines]
 
 
