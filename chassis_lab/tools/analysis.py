@@ -111,8 +111,11 @@ def load_run(path, vehicle=None, label=None):
     """Read the run in a recording; RecordingError when it has none."""
     rec = open_recording(path)
     if STATE_TOPIC not in rec.topics or not rec.topics[STATE_TOPIC].count:
-        raise RecordingError(f'{path}: no {STATE_TOPIC} messages (topics: '
-                             f'{", ".join(sorted(rec.topics)) or "none"})')
+        if rec.recovery:      # the states were in the part that was lost
+            raise RecordingError(f'{path}: no {STATE_TOPIC} message in what was readable ('
+                                 + '; '.join(rec.recovery) + ')')
+        raise RecordingError(f'{path}: no {STATE_TOPIC} messages (topics recorded: '
+                             f'{", ".join(sorted(t for t, i in rec.topics.items() if i.count)) or "none"})')
     plant = {}
     if vehicle is not None:
         from ..config import load_vehicle
@@ -149,13 +152,16 @@ def recording_summary(run):
              f'- {len(rec.messages)} messages, {rec.duration_ns * 1e-9:.3f} s of log time, '
              f'{len(run.snapshots)} states from t = {run.snapshots[0].t:.3f} to '
              f'{run.snapshots[-1].t:.3f} s']
-    if run.plant:
+    if run.plant.get('vehicle') is not None:     # from the recording's vehicle/description
         p = run.plant
         lines.append(f"- plant: model {p.get('model')}, {p.get('mode')} mode, vehicle {p.get('vehicle')}, road "
-                     f"{p.get('road.type')}, dt {p.get('dt')} s, speed {p.get('speed'):.3g} m/s")
+                     f"{p.get('road.type')}, dt {p.get('dt')} s, speed {float(p.get('speed', 0.0)):.3g} m/s")
     lines += [f'- **incomplete**: {line}' for line in rec.recovery]
     missing, gaps = run.missing_states
-    if not run.finished:
+    if not run.finished and rec.recovery:
+        lines.append(f'- **the end of the run is not in what was readable**: its states end at t = '
+                     f'{run.snapshots[-1].t:.3f} s of {recorded_values(run.plant)["duration"]:g} s')
+    elif not run.finished:
         status = run.statuses.get('plant_node')
         lines.append(f'- **the run did not finish**: its states end at t = {run.snapshots[-1].t:.3f} '
                      f's of {recorded_values(run.plant)["duration"]:g} s' +
