@@ -31,14 +31,24 @@ def config_dir():
     raise FileNotFoundError('chassis_lab config folder not found; set CHASSIS_LAB_CONFIG')
 
 
+class ConfigFileError(ParameterError):
+    """A scenario, parameter or vehicle file that is missing or cannot be read as YAML (a
+    runtime problem, exit code 1, where a bad value in a readable file is a usage error)."""
+
+
 def _read_yaml(path):
     try:
-        with open(path) as f:
+        with open(path, encoding='utf-8') as f:
             return yaml.safe_load(f) or {}
     except OSError as e:
-        raise ParameterError(f'cannot read {path}: {e.strerror}') from None
+        raise ConfigFileError(f'cannot read {path}: {e.strerror}') from None
+    except UnicodeDecodeError:
+        raise ConfigFileError(f'{path} is not a text file (not UTF-8)') from None
     except yaml.YAMLError as e:
-        raise ParameterError(f'{path} is not valid YAML: {e}') from None
+        mark = getattr(e, 'problem_mark', None)
+        problem = getattr(e, 'problem', None) or type(e).__name__
+        raise ConfigFileError(f'{path} is not valid YAML: {problem}'
+                              + (f' (line {mark.line + 1}, column {mark.column + 1})' if mark else '')) from None
 
 
 def vehicle_path(name_or_path):
@@ -63,8 +73,11 @@ def load_vehicle(name_or_path):
         raise ParameterError(f'{path}: expected a mapping of vehicle parameters')
     try:
         return vehicle_from_mapping(data, name=Path(path).stem, source=str(path))
-    except (KeyError, TypeError, ValueError) as e:
-        raise ParameterError(f'{path}: {e}') from None
+    except KeyError as e:
+        raise ParameterError(f'{path}: missing key {e}') from None
+    except (TypeError, ValueError) as e:
+        text = str(e)
+        raise ParameterError(text if text.startswith(str(path)) else f'{path}: {text}') from None
 
 
 def load_ride(name_or_path):
@@ -172,7 +185,7 @@ class Scenario:
         self.schemas = node_schemas()
         self.path = Path(path) if path is not None else None
         if self.path is not None and not self.path.exists():
-            raise ParameterError(f'scenario {path} not found')
+            raise ConfigFileError(f'scenario {path} not found')
         sections = read_params_file(self.path) if self.path is not None else {}
         self._shared = sections.pop(ALL_NODES, {})
         for name in self._shared:
@@ -190,6 +203,7 @@ class Scenario:
         check_plant(self.plant)
         self.vehicle = load_vehicle(self.plant['vehicle'])
         self.vehicle.require(self.plant['model'])
+        self.recorder_values()     # a bad recorder setting is refused here too, not at its start
 
     def _declaring(self, name, what):
         nodes = [n for n, schema in self.schemas.items() if any(p.name == name for p in schema)]
@@ -205,6 +219,11 @@ class Scenario:
         node, _, assignment = text.partition(':') if ':' in target else (ALL_NODES, '', text)
         node = node.strip().lstrip('/')
         name, value = parse_override(assignment)
+        declared = [p for n, schema in self.schemas.items() if node in (ALL_NODES, n)
+                    for p in schema if p.name == name]
+        if declared and all(isinstance(p.default, str) for p in declared) and not isinstance(value, str):
+            # a string parameter takes the text as written (YAML would read 1:2 as 62)
+            value = assignment.split('=', 1)[1].strip()
         if node == ALL_NODES:
             self._declaring(name, f'--set {text}')
             self._shared_overrides[name] = value

@@ -39,32 +39,46 @@ CASES = {
             'unknown option': ([BUMP, '--fast'], 'unrecognized arguments: --fast'),
             'out of range': ([BUMP, '--set', 'duration=-1'], "'duration'"),
             'plot file folder': ([BUMP, '--plot', '{folder}'], 'is a folder'),
-            'domain id': ([BUMP, '--domain-id', '102'], 'outside 0-101')},
+            'domain id': ([BUMP, '--domain-id', '102'], 'outside 0-101'),
+            'binary scenario': (['{binary}'], 'not a text file'),
+            'out is a file': ([BUMP, '--out', '{existing}'], 'is a file'),
+            'empty compare item': ([BUMP, '--compare', 'passive,,lqr'], 'no empty item'),
+            'bad recorder value': ([BUMP, '--set', 'recorder_node:compression=bogus'],
+                                   "'compression'")},
     'offline': {'missing file': (['{missing}'], 'not found'),
                 'folder': (['{folder}'], 'Is a directory'),
                 'unknown option': ([BUMP, '--fast'], 'unrecognized arguments: --fast'),
                 'out of range': ([BUMP, '--set', 'dt=1'], "'dt'"),
-                'window': ([BUMP, '--window', '3,1'], 'T0 < T1')},
+                'window': ([BUMP, '--window', '3,1'], 'T0 < T1'),
+                'yaml syntax': (['{syntax}'], 'is not valid YAML'),
+                'string value as written': ([LANE, '--set', 'road.mu_patches=1:2'], "'1:2'")},
     'faults': {'missing file': (['{missing}'], 'not found'),
                'folder': (['{folder}'], 'Is a directory'),
                'unknown option': ([LANE, '--fast'], 'unrecognized arguments: --fast'),
                'out of range': ([LANE, '--onsets', '99'], 'the run ends at'),
-               'jobs': ([LANE, '--jobs', '0'], 'whole number >= 1')},
+               'jobs': ([LANE, '--jobs', '0'], 'whole number >= 1'),
+               'negative onset': ([LANE, '--onsets', '-1'], 'finite and >= 0'),
+               'json and markdown': ([LANE, '--json', '--markdown'], 'not allowed with')},
     'lqr': {'missing file': (['{missing}'], 'not found'),
             'folder': (['{folder}'], 'Is a directory'),
             'unknown option': (['--fast'], 'unrecognized arguments: --fast'),
             'out of range': (['--set', 'lqr.w_r1=-1'], "'lqr.w_r1'"),
             'node form': (['--set', 'suspension_lqr_node:lqr.w_rx=1'], "no 'lqr.w_rx'")},
     'record': {'existing file': (['-o', '{existing}'], 'exists'),
-               'folder': (['-o', '{folder}'], 'exists'),
+               'folder': (['-o', '{folder}'], 'is a folder'),
                'unknown option': (['--fast'], 'unrecognized arguments: --fast'),
                'out of range': (['--set', 'chunk_size=5'], "'chunk_size'"),
                'unknown name': (['--set', 'nonexist=1'], 'unknown parameter'),
-               'other node': (['--set', 'plant_node:dt=1'], 'recorder_node only')},
+               'other node': (['--set', 'plant_node:dt=1'], 'recorder_node only'),
+               'bad regex': (['--exclude', '['], 'not a regular expression'),
+               'inside a file': (['-o', '{existing}/x.mcap'], 'is a file, not a folder')},
     'replay': {'missing file': (['{missing}'], 'no such file'),
                'folder': (['{folder}'], 'no metadata.yaml and no .mcap file'),
                'unknown option': (['{existing}', '--fast'], 'unrecognized arguments: --fast'),
-               'out of range': (['{existing}', '--rate', '-1'], 'not a positive number')},
+               'out of range': (['{existing}', '--rate', '-1'], 'not a positive number'),
+               'remap to a bad name': (['{existing}', '--remap', '/a:=bad name'],
+                                       'not a valid topic name'),
+               'remap without a target': (['{existing}', '--remap', '/a:='], 'OLD:=NEW')},
     'analyze': {'missing file': (['{missing}'], 'no such file'),
                 'folder': (['{folder}'], 'no metadata.yaml and no .mcap file'),
                 'unknown option': (['{existing}', '--fast'], 'unrecognized arguments: --fast'),
@@ -73,12 +87,20 @@ CASES = {
     'bicycle': {'plot file folder': (['--plot', '{folder}'], 'is a folder'),
                 'plot file missing folder': (['--plot', '{missing}/b.png'], 'no folder'),
                 'unknown option': (['--fast'], 'unrecognized arguments: --fast'),
-                'out of range': (['--speed', '-3'], 'not a positive number')},
+                'out of range': (['--speed', '-3'], 'not a positive number'),
+                'beyond the plant range': (['--amplitude', '10'], "'driver.amplitude'")},
     'params': {'unknown node': (['no_node'], 'no node no_node'),
                'unknown option': (['--fast'], 'unrecognized arguments: --fast')},
     'bench': {'unknown option': (['--fast'], 'unrecognized arguments: --fast'),
-              'out of range': (['--duration', '0'], 'not a positive number')},
+              'out of range': (['--duration', '0'], 'in (0, 600] s'),
+              'too long': (['--duration', '1e9'], 'in (0, 600] s')},
 }
+
+
+def test_a_missing_or_unreadable_file_is_exit_1_and_a_bad_value_exit_2(tmp_path):
+    assert run_cli(['offline', tmp_path / 'none.yaml'])[0] == 1
+    assert run_cli(['analyze', tmp_path / 'none.mcap'])[0] == 1
+    assert run_cli(['offline', BUMP, '--set', 'dt=1'])[0] == 2
 
 
 def test_every_subcommand_has_cases():
@@ -91,8 +113,11 @@ def test_a_bad_argument_is_one_line_and_exit_1_or_2(tmp_path, command, case):
     existing = tmp_path / 'existing.mcap'
     existing.write_bytes(b'\x89MCAP0\r\n')
     (tmp_path / 'folder').mkdir()
+    (tmp_path / 'binary.yaml').write_bytes(b'\xff\xfe\x00plant')
+    (tmp_path / 'syntax.yaml').write_text('plant_node:\n  ros__parameters: [\n')
     fill = {'missing': tmp_path / 'no_such_file.yaml', 'folder': tmp_path / 'folder',
-            'existing': existing}
+            'existing': existing, 'binary': tmp_path / 'binary.yaml',
+            'syntax': tmp_path / 'syntax.yaml'}
     args = [a.format(**fill) for a in args]
     code, out, err = run_cli([command, *args])
     assert code in (1, 2), (code, err)

@@ -3,10 +3,12 @@ bicycle, params, bench)."""
 import argparse
 import json
 import os
+from pathlib import Path
+import re
 import signal
 import sys
 
-from ..config import Scenario, node_schemas
+from ..config import ConfigFileError, Scenario, node_schemas
 from ..bag.reader import RecordingError
 from ..bag.recorder import RECORDER_PARAMS
 from ..core.params import ParameterError, comma_list, describe
@@ -74,7 +76,8 @@ def build_parser():
                      help="plant timing (default: the scenario's, else lockstep)")
     run.add_argument('--domain-id', type=_domain_id, default=None,
                      help='ROS_DOMAIN_ID for the graph (default: a random one in 0-101)')
-    run.add_argument('--out', default=None, help='run folder (default: runs/<scenario>-<time>)')
+    run.add_argument('--out', default=None, type=_folder,
+                     help='run folder (default: runs/<scenario>-<time>)')
     run.add_argument('--no-record', dest='record', action='store_false',
                      help='do not record the run (no recording.mcap, no report.md)')
     run.add_argument('--quiet', action='store_true', help='no progress output')
@@ -110,8 +113,9 @@ def build_parser():
     flt.add_argument('--jobs', type=_count, default=None,
                      help='processes to run the cases on (default: one per core)')
     _set_arg(flt, 'as for run, e.g. fdd_node:fdd.threshold=0.1 or duration=5')
-    flt.add_argument('--markdown', action='store_true', help='print a Markdown table')
-    flt.add_argument('--json', action='store_true', help='print the rows as JSON')
+    form = flt.add_mutually_exclusive_group()
+    form.add_argument('--markdown', action='store_true', help='print a Markdown table')
+    form.add_argument('--json', action='store_true', help='print the rows as JSON')
     flt.add_argument('--quiet', action='store_true', help='no progress output')
 
     lqr = sub.add_parser('lqr', help='design the LQR suspension and print K, weights and modes',
@@ -217,7 +221,7 @@ def build_parser():
                      help='node names (default: every node): ' + ', '.join(sorted(node_schemas())))
 
     bench = sub.add_parser('bench', help='measure offline, lockstep and real-time performance')
-    bench.add_argument('--duration', type=_positive, default=5.0,
+    bench.add_argument('--duration', type=_bench_duration, default=5.0,
                        help='simulated seconds per graph measurement (default 5)')
     bench.add_argument('--json', action='store_true', help='print the results as JSON')
     parser.commands = sub.choices
@@ -249,6 +253,10 @@ def _non_negative(text):
     return _number(text, lambda v: 0 <= v < float('inf'), 'a number >= 0')
 
 
+def _bench_duration(text):
+    return _number(text, lambda v: 0 < v <= 600.0, 'in (0, 600] s')
+
+
 def _count(text):
     value = _number(text, lambda v: v >= 1 and v.is_integer() and v < float('inf'),
                     'a whole number >= 1')
@@ -273,7 +281,6 @@ FIGURE_TYPES = ('png', 'pdf', 'svg', 'svgz', 'eps', 'ps', 'jpg', 'jpeg', 'tif', 
 
 def _figure_file(text):
     """A figure path whose folder exists and whose suffix matplotlib writes."""
-    from pathlib import Path
     path = Path(text)
     if path.is_dir():
         raise argparse.ArgumentTypeError(f'{text} is a folder; name a file, e.g. {path / "run.png"}')
@@ -287,11 +294,20 @@ def _figure_file(text):
 
 def _folder(text):
     """A folder that exists or can be made (not a file)."""
-    from pathlib import Path
+    if not text.strip():
+        raise argparse.ArgumentTypeError('an empty folder name')
     existing = next((p for p in [Path(text), *Path(text).parents] if p.exists()), Path('.'))
     if not existing.is_dir():
         raise argparse.ArgumentTypeError(f'{text}: {existing} is a file, not a folder')
     return text
+
+
+def _names(text, option):
+    """The comma-separated items of an option; an empty list or an empty item is refused."""
+    items = [item.strip() for item in text.split(',')]
+    if not all(items):
+        raise ParameterError(f'{option} {text!r}: expected A,B,... with no empty item')
+    return items
 
 
 def _check_environment_domain():
@@ -327,7 +343,7 @@ def _runs(args, scenario):
     """{label: controller names} of the runs asked for: the scenario's controllers, with
     --controller, or each --compare name, replacing the one on the same node."""
     if args.compare:
-        choices = comma_list(args.compare)
+        choices = _names(args.compare, '--compare')
         repeated = sorted({c for c in choices if choices.count(c) > 1})
         if repeated:
             raise ParameterError(f"--compare names {', '.join(repeated)} more than once")
@@ -375,7 +391,6 @@ def cmd_offline(args):
 
 
 def cmd_run(args):
-    from pathlib import Path
     from .launcher import run_dir_for, run_graph
     scenario = Scenario(args.scenario, args.overrides)
     _check_window(args.window, scenario.plant['duration'], 'the run')
@@ -383,6 +398,13 @@ def cmd_run(args):
     # several controllers: one folder with a folder per controller and the comparison report
     base = Path(args.out) if args.out else (run_dir_for(scenario, 'compare') if args.compare
                                             else None)
+    if args.record:     # what the launcher would refuse, before the first run starts
+        scenario.recorder_values()
+        for name in asked:
+            out = base / name if base is not None and args.compare else base
+            if out is not None and (out / 'recording.mcap').exists():
+                raise ParameterError(f'{out} holds a recording already; name another run folder '
+                                     '(--out)')
     results, runs = {}, {}
     for name, controllers in asked.items():
         if not args.quiet and not args.json:
@@ -441,11 +463,23 @@ def cmd_record(args):
     values.update(_recorder_overrides(args.overrides))
     use_sim_time = bool(values.pop('use_sim_time', args.use_sim_time))
     checked = validate(RECORDER_PARAMS, values, RECORDER_NODE)
-    if checked['output'] and os.path.lexists(checked['output']) and not checked['overwrite']:
-        raise ParameterError(f"{checked['output']} exists; name another file or add --overwrite")
+    try:
+        re.compile(checked['exclude'])
+    except re.error as e:
+        raise ParameterError(f"--exclude {checked['exclude']!r} is not a regular expression ({e})") from None
+    output = Path(checked['output'] or '.')
+    if checked['output'] and output.is_dir():
+        raise ParameterError(f'{output} is a folder; name the .mcap file to write')
+    if checked['output'] and os.path.lexists(output) and not checked['overwrite']:
+        raise ParameterError(f'{output} exists; name another file or add --overwrite')
+    blocking = next((p for p in output.parents if p.exists()), Path('.'))
+    if not blocking.is_dir():
+        raise ConfigFileError(f'{output}: {blocking} is a file, not a folder')
     ros_args = ['--ros-args']
-    for name, value in values.items():
-        ros_args += ['-p', f"{name}:={str(value).lower() if isinstance(value, bool) else value}"]
+    for name, value in values.items():   # as YAML the rcl parser reads: strings quoted
+        text = (str(value).lower() if isinstance(value, bool) else json.dumps(value)
+                if isinstance(value, str) else repr(value))
+        ros_args += ['-p', f'{name}:={text}']
     if use_sim_time:
         ros_args += ['-p', 'use_sim_time:=true']
     recorder_node.main(args=ros_args)
@@ -469,7 +503,9 @@ def cmd_replay(args):
     for line in recording.recovery:
         print(f'warning: {line}', file=sys.stderr)
     from rclpy.signals import SignalHandlerOptions
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)   # Ctrl-C: KeyboardInterrupt
+    # Ctrl-C: KeyboardInterrupt. No command-line arguments for rcl: it would read OLD:=NEW of
+    # --remap as a remapping rule of its own.
+    rclpy.init(args=['chassis-lab'], signal_handler_options=SignalHandlerOptions.NO)
     try:
         sent = play(recording, options)
     except ValueError as e:
@@ -482,7 +518,6 @@ def cmd_replay(args):
 
 
 def cmd_analyze(args):
-    from pathlib import Path
     from .analysis import load_run, recording_summary, write_report
     runs = {}
     for path in [args.recording] + args.compare:
@@ -521,10 +556,12 @@ def cmd_faults(args):
     from ..core.faults import parse_faults
     from .fault_table import FaultCase, as_json, fault_table, summary, table_text
     try:
-        onsets = [float(t) for t in comma_list(args.onsets)]
+        onsets = [float(t) for t in _names(args.onsets, '--onsets')]
     except ValueError:
         raise ParameterError(f'--onsets {args.onsets!r}: expected times in s, e.g. 1.5,3') from None
-    wheels, kinds = comma_list(args.wheels), comma_list(args.kinds)
+    if not all(0.0 <= t < float('inf') for t in onsets):
+        raise ParameterError(f'--onsets {args.onsets}: times must be finite and >= 0 s')
+    wheels, kinds = _names(args.wheels, '--wheels'), _names(args.kinds, '--kinds')
     unknown = sorted(set(wheels) - set(hm.WHEELS))
     if unknown:
         raise ParameterError(f"--wheels: {', '.join(unknown)} not among {', '.join(hm.WHEELS)}")
@@ -559,6 +596,14 @@ def cmd_faults(args):
 def cmd_bicycle(args):
     from dataclasses import replace
     from ..core import bicycle_smc as bs
+    from ..core.controllers import BETA_MAX_PARAM
+    from ..core.drivers import DRIVER_PARAMS
+    from ..core.scenario import PLANT_PARAMS
+    # the ranges plant_node accepts for the same quantities
+    by_name = {p.name: p for p in (*PLANT_PARAMS, *DRIVER_PARAMS, BETA_MAX_PARAM)}
+    for option, name in (('speed', 'speed'), ('amplitude', 'driver.amplitude'),
+                         ('beta_max', 'beta_max')):
+        by_name[name].coerce(getattr(args, option), f"--{option.replace('_', '-')}")
     driver = replace(bs.LANE_CHANGE, amplitude=args.amplitude)
     runs = bs.lane_change_study(v=args.speed, driver=driver, beta_max=args.beta_max,
                                 weighting=args.weighting)
@@ -635,7 +680,8 @@ def _main(argv):
         sys.stdout.flush()
     except (ParameterError, DesignError, RunError, RecordingError, ReplayError) as e:
         print(f'chassis-lab {args.command}: error: {e}', file=sys.stderr)
-        sys.exit(2 if isinstance(e, (ParameterError, DesignError)) else 1)
+        usage = isinstance(e, (ParameterError, DesignError)) and not isinstance(e, ConfigFileError)
+        sys.exit(2 if usage else 1)
     except KeyboardInterrupt:
         print(f'chassis-lab {args.command}: interrupted; every node started was stopped',
               file=sys.stderr)

@@ -8,9 +8,11 @@ or any wheel before the onset); the effectiveness the FDD estimated for the whee
 |side slip β| after the onset against the scenario's ``beta_max``; the end speed. A fault-free
 run comes first, as the baseline.
 """
-from concurrent.futures import ProcessPoolExecutor
+import contextlib
 from dataclasses import asdict, dataclass
+import multiprocessing
 import os
+import signal
 
 import numpy as np
 
@@ -102,24 +104,30 @@ def _run_one(job):
 
 def fault_table(scenario_path, overrides=(), law='rsmc', cases=None, jobs=None, progress=None):
     """[FaultRow] of ``cases`` (default :func:`fault_cases`), run on ``jobs`` processes
-    (default: one per core); ``progress(done, total, row)`` after each."""
+    (default: one per core; never more than cases); ``progress(done, total, row)`` after each."""
     cases = fault_cases() if cases is None else cases
     work = [(scenario_path, tuple(overrides), law, c) for c in cases]
-    jobs = jobs or os.cpu_count() or 1
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(work)))
     rows = []
-    if jobs == 1:
-        results = map(_run_one, work)
-    else:
-        pool = ProcessPoolExecutor(max_workers=jobs)
-        results = pool.map(_run_one, work)
-    try:
-        for row in results:
+    # Workers ignore SIGINT: Ctrl-C (to the terminal's group or to this process alone) reaches
+    # only this one, which then ends them (the pool's exit terminates its workers).
+    pool = (multiprocessing.get_context('fork').Pool(jobs, initializer=signal.signal,
+                                                     initargs=(signal.SIGINT, signal.SIG_IGN))
+            if jobs > 1 else contextlib.nullcontext())
+    with pool:
+        for row in pool.imap(_run_one, work) if jobs > 1 else map(_run_one, work):
             rows.append(row)
             if progress is not None:
                 progress(len(rows), len(work), row)
-    finally:
-        if jobs != 1:
-            pool.shutdown(cancel_futures=True)
+    return rows
+    # Workers ignore SIGINT: Ctrl-C (to the terminal's group or to this process alone) reaches
+    # only this one, which then ends them (the pool's exit terminates its workers).
+    with multiprocessing.get_context('fork').Pool(jobs, initializer=signal.signal,
+                                                  initargs=(signal.SIGINT, signal.SIG_IGN)) as pool:
+        for row in pool.imap(_run_one, work):
+            rows.append(row)
+            if progress is not None:
+                progress(len(rows), len(work), row)
     return rows
 
 

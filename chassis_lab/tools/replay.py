@@ -36,12 +36,20 @@ class ReplayError(RuntimeError):
 
 def parse_remaps(items):
     """{'old': 'new'} of ['old:=new', ...], names made absolute."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
     out = {}
     for item in items:
-        if ':=' not in item:
+        old, sep, new = item.partition(':=')
+        if not sep or not old.strip() or not new.strip():
             raise ValueError(f'--remap {item!r}: expected OLD:=NEW')
-        old, new = item.split(':=', 1)
-        out[absolute_topic(old)] = absolute_topic(new)
+        old, new = absolute_topic(old.strip()), absolute_topic(new.strip())
+        try:
+            validate_full_topic_name(new)
+        except InvalidTopicNameException as e:
+            why = str(e).splitlines()[0].replace('Invalid topic name: ', '')
+            raise ValueError(f'--remap {item!r}: {new!r} is not a valid topic name ({why})') from None
+        out[old] = new
     return out
 
 
@@ -65,6 +73,17 @@ def select_topics(recording, options, warn=print):
     missing = selection.topics - set(recording.topics)
     if missing:
         warn(f'warning: not in the recording: {", ".join(sorted(missing))}')
+    unused = sorted(set(options.remap) - set(recording.topics))
+    if unused:
+        warn(f'warning: --remap of topics not in the recording: {", ".join(unused)}')
+    types = {}
+    for name, (out, cls) in chosen.items():
+        if types.setdefault(out, (name, cls))[1] is not cls:
+            raise ValueError(f'{types[out][0]} and {name} would both be published on {out} with '
+                             'different types; remap one elsewhere')
+    if options.clock and CLOCK_TOPIC in types:
+        raise ValueError(f'{types[CLOCK_TOPIC][0]} is remapped onto {CLOCK_TOPIC}, which --clock '
+                         'publishes')
     return chosen
 
 
