@@ -2,6 +2,7 @@
 from contextlib import contextmanager
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
 import time
@@ -62,9 +63,17 @@ def chassis_lab(*args, timeout=300, **kwargs):
                           cwd=ROOT, **kwargs)
 
 
+def _default_sigint():
+    # A background job of a non-interactive shell (CI) starts with SIGINT ignored, and a child
+    # inherits that: without this, a Ctrl-C test would test nothing (or hang).
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def chassis_lab_process(*args, **kwargs):
-    """Start the chassis-lab command line as a process (Popen, text mode) and return it."""
-    return subprocess.Popen([*CLI, *map(str, args)], cwd=ROOT, text=True, **kwargs)
+    """Start the chassis-lab command line as a process (Popen, text mode) and return it, with
+    SIGINT at its default so that a test can stop it as Ctrl-C would."""
+    return subprocess.Popen([*CLI, *map(str, args)], cwd=ROOT, text=True,
+                            preexec_fn=_default_sigint, **kwargs)
 
 
 def processes_mentioning(text):

@@ -120,15 +120,6 @@ def fault_table(scenario_path, overrides=(), law='rsmc', cases=None, jobs=None, 
             if progress is not None:
                 progress(len(rows), len(work), row)
     return rows
-    # Workers ignore SIGINT: Ctrl-C (to the terminal's group or to this process alone) reaches
-    # only this one, which then ends them (the pool's exit terminates its workers).
-    with multiprocessing.get_context('fork').Pool(jobs, initializer=signal.signal,
-                                                  initargs=(signal.SIGINT, signal.SIG_IGN)) as pool:
-        for row in pool.imap(_run_one, work):
-            rows.append(row)
-            if progress is not None:
-                progress(len(rows), len(work), row)
-    return rows
 
 
 def _fmt(value, spec):
