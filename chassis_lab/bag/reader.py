@@ -75,7 +75,8 @@ class Recording:
                                       info.schema.data.decode())[info.schema.name]
         except Exception as e:     # noqa: BLE001 (a definition read from the file)
             raise RecordingError(f'{self.path}: the recorded definition of {topic} '
-                                 f'({info.type or "no type"}) does not parse ({_what(e)})') from None
+                                 f'({info.type or "no type"}) does not parse '
+                                 f'({_what(e)})') from None
         out, bad = [], 0
         for m in self.messages:
             if m.topic == topic:

@@ -15,6 +15,7 @@ from ..core.params import ParameterError, comma_list, describe
 from ..core.reference import BETA_MAX_2DOF
 from ..core.scenario import PLANT_PARAMS
 from ..core.statefbk import DesignError
+from . import cli_args as checks
 from .fault_table import FAULT_KINDS
 from .report import metric_descriptions, metrics_table, run_notes
 
@@ -48,9 +49,9 @@ def _scenario_args(p):
                    help='run once per controller named (e.g. passive,skyhook,lqr), each replacing '
                    "the scenario's one of its kind, and print one table with the change against "
                    'the first')
-    p.add_argument('--plot', default=None, metavar='PNG', type=_figure_file,
+    p.add_argument('--plot', default=None, metavar='PNG', type=checks.figure_file,
                    help='save heave, pitch acceleration and actuator forces vs time')
-    p.add_argument('--window', default=None, metavar='T0,T1', type=_window_arg,
+    p.add_argument('--window', default=None, metavar='T0,T1', type=checks.window,
                    help='time window of the plot, s (0 <= T0 < T1)')
     p.add_argument('--json', action='store_true', help='print the results as JSON')
 
@@ -61,7 +62,7 @@ def _topic_args(p):
 
 
 def build_parser():
-    parser = _Parser(
+    parser = checks.Parser(
         prog='chassis-lab', formatter_class=argparse.RawDescriptionHelpFormatter,
         description='Vehicle chassis control research on a ROS 2 node graph.', epilog=EPILOG)
     sub = parser.add_subparsers(dest='command', required=True)
@@ -74,9 +75,9 @@ def build_parser():
     _scenario_args(run)
     run.add_argument('--mode', choices=('lockstep', 'realtime'), default=None,
                      help="plant timing (default: the scenario's, else lockstep)")
-    run.add_argument('--domain-id', type=_domain_id, default=None,
+    run.add_argument('--domain-id', type=checks.domain_id, default=None,
                      help='ROS_DOMAIN_ID for the graph (default: a random one in 0-101)')
-    run.add_argument('--out', default=None, type=_folder,
+    run.add_argument('--out', default=None, type=checks.folder,
                      help='run folder (default: runs/<scenario>-<time>)')
     run.add_argument('--no-record', dest='record', action='store_false',
                      help='do not record the run (no recording.mcap, no report.md)')
@@ -110,7 +111,7 @@ def build_parser():
                      help=f"fault kinds as in plant_node's faults (default {','.join(FAULT_KINDS)})")
     flt.add_argument('--wheels', default='fl,fr,rl,rr', metavar='W1,W2,...',
                      help='wheels (default all four)')
-    flt.add_argument('--jobs', type=_count, default=None,
+    flt.add_argument('--jobs', type=checks.count, default=None,
                      help='processes to run the cases on (default: one per core)')
     _set_arg(flt, 'as for run, e.g. fdd_node:fdd.threshold=0.1 or duration=5')
     form = flt.add_mutually_exclusive_group()
@@ -155,22 +156,23 @@ def build_parser():
                          'controller on recorded data: replay --topics vehicle/state and start '
                          'the controller node.')
     rep.add_argument('recording', help='an .mcap file or a bag directory with metadata.yaml')
-    rep.add_argument('--rate', type=_positive, default=1.0, help='speed factor (default 1)')
+    rep.add_argument('--rate', type=checks.positive, default=1.0, help='speed factor (default 1)')
     rep.add_argument('--loop', action='store_true', help='play again from the start until Ctrl-C')
     _topic_args(rep)
     rep.add_argument('--remap', action='append', default=[], metavar='OLD:=NEW',
                      help='publish a recorded topic under another name; repeatable')
-    rep.add_argument('--start-offset', type=_non_negative, default=0.0, metavar='S',
+    rep.add_argument('--start-offset', type=checks.non_negative, default=0.0, metavar='S',
                      help='skip this many seconds from the start of the recording')
-    rep.add_argument('--clock', type=_positive, nargs='?', const=100.0, default=0.0, metavar='HZ',
+    rep.add_argument('--clock', type=checks.positive, nargs='?', const=100.0, default=0.0,
+                     metavar='HZ',
                      help='publish clock with the recording\'s log time, at most HZ times a '
                      'second of log time (default 100); the recorded clock is then not replayed')
-    rep.add_argument('--delay', type=_non_negative, default=1.0, metavar='S',
+    rep.add_argument('--delay', type=checks.non_negative, default=1.0, metavar='S',
                      help='wait this long for subscribers to connect before playing (default 1)')
     rep.add_argument('--wait-for', default='', metavar='A,B,...',
                      help='instead of --delay, start once these topics have a subscriber (each '
                      'must be among the topics replayed)')
-    rep.add_argument('--wait-timeout', type=_positive, default=30.0, metavar='S',
+    rep.add_argument('--wait-timeout', type=checks.positive, default=30.0, metavar='S',
                      help='with --wait-for: give up (exit 1, nothing replayed) after this many '
                      'seconds without a subscriber (default 30)')
     rep.add_argument('--quiet', action='store_true', help='no progress output')
@@ -186,9 +188,9 @@ def build_parser():
     ana.add_argument('recording', help='an .mcap file or a bag directory')
     ana.add_argument('--compare', nargs='+', default=[], metavar='OTHER',
                      help='more recordings, compared with the first')
-    ana.add_argument('--plots', default=None, metavar='DIR', type=_folder,
+    ana.add_argument('--plots', default=None, metavar='DIR', type=checks.folder,
                      help='write PNGs and report.md here (made if missing)')
-    ana.add_argument('--window', default=None, metavar='T0,T1', type=_window_arg,
+    ana.add_argument('--window', default=None, metavar='T0,T1', type=checks.window,
                      help='time window of the plots, s (0 <= T0 < T1)')
     ana.add_argument('--vehicle', default=None,
                      help='vehicle parameter set, when the recording has no vehicle/description')
@@ -204,12 +206,14 @@ def build_parser():
     bic.add_argument('--weighting', default='planned', choices=('planned', 'time_varying',
                      'lateral'), help='how the weighted reference sets sigma (default planned: '
                      'from the planned manoeuvre)')
-    bic.add_argument('--speed', type=_positive, default=25.0, help='m/s (default 25)')
-    bic.add_argument('--amplitude', type=_positive, default=0.08, help='steering amplitude, rad '
+    bic.add_argument('--speed', type=checks.positive, default=25.0, help='m/s (default 25)')
+    bic.add_argument('--amplitude', type=checks.positive, default=0.08,
+                     help='steering amplitude, rad '
                      '(default 0.08)')
-    bic.add_argument('--beta-max', type=_positive, default=BETA_MAX_2DOF, help='side-slip limit, rad '
+    bic.add_argument('--beta-max', type=checks.positive, default=BETA_MAX_2DOF,
+                     help='side-slip limit, rad '
                      f"(default {BETA_MAX_2DOF:g}, the 2-DOF chapter's 2 degrees)")
-    bic.add_argument('--plot', default=None, metavar='PNG', type=_figure_file,
+    bic.add_argument('--plot', default=None, metavar='PNG', type=checks.figure_file,
                      help='save steering, yaw rate with references, side slip and yaw moment')
     bic.add_argument('--json', action='store_true', help='print the results as JSON')
 
@@ -221,129 +225,18 @@ def build_parser():
                      help='node names (default: every node): ' + ', '.join(sorted(node_schemas())))
 
     bench = sub.add_parser('bench', help='measure offline, lockstep and real-time performance')
-    bench.add_argument('--duration', type=_bench_duration, default=5.0,
+    bench.add_argument('--duration', type=checks.bench_duration, default=5.0,
                        help='simulated seconds per graph measurement (default 5)')
     bench.add_argument('--json', action='store_true', help='print the results as JSON')
     parser.commands = sub.choices
     return parser
 
 
-class _Parser(argparse.ArgumentParser):
-    """A usage error is one line on stderr (exit 2), pointing to --help."""
-
-    def error(self, message):
-        self.exit(2, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
-
-
-def _number(text, ok, what):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not ok(value):
-        raise argparse.ArgumentTypeError(f'{text} is not {what}')
-    return value
-
-
-def _positive(text):
-    return _number(text, lambda v: 0 < v < float('inf'), 'a positive number')
-
-
-def _non_negative(text):
-    return _number(text, lambda v: 0 <= v < float('inf'), 'a number >= 0')
-
-
-def _bench_duration(text):
-    return _number(text, lambda v: 0 < v <= 600.0, 'in (0, 600] s')
-
-
-def _count(text):
-    value = _number(text, lambda v: v >= 1 and v.is_integer() and v < float('inf'),
-                    'a whole number >= 1')
-    return int(value)
-
-
-def _domain_id(text):
-    """A ROS_DOMAIN_ID that Fast DDS accepts with discovery on this host: 0–101."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a whole number') from None
-    if not 0 <= value <= 101:
-        raise argparse.ArgumentTypeError(f'{value} is outside 0-101, the domain ids Fast DDS can '
-                                         'use on one host')
-    return value
-
-
-#: the file types matplotlib writes (the --plot file's suffix picks one)
-FIGURE_TYPES = ('png', 'pdf', 'svg', 'svgz', 'eps', 'ps', 'jpg', 'jpeg', 'tif', 'tiff', 'webp')
-
-
-def _figure_file(text):
-    """A figure path whose folder exists and whose suffix matplotlib writes."""
-    path = Path(text)
-    if path.is_dir():
-        raise argparse.ArgumentTypeError(f'{text} is a folder; name a file, e.g. {path / "run.png"}')
-    if not path.parent.is_dir():
-        raise argparse.ArgumentTypeError(f'{text}: no folder {path.parent}')
-    if path.suffix.lower().lstrip('.') not in FIGURE_TYPES:
-        raise argparse.ArgumentTypeError(f"{text}: the suffix must name a figure type: "
-                                         f"{', '.join(FIGURE_TYPES)}")
-    return text
-
-
-def _folder(text):
-    """A folder that exists or can be made (not a file)."""
-    if not text.strip():
-        raise argparse.ArgumentTypeError('an empty folder name')
-    existing = next((p for p in [Path(text), *Path(text).parents] if p.exists()), Path('.'))
-    if not existing.is_dir():
-        raise argparse.ArgumentTypeError(f'{text}: {existing} is a file, not a folder')
-    return text
-
-
-def _names(text, option):
-    """The comma-separated items of an option; an empty list or an empty item is refused."""
-    items = [item.strip() for item in text.split(',')]
-    if not all(items):
-        raise ParameterError(f'{option} {text!r}: expected A,B,... with no empty item')
-    return items
-
-
-def _check_environment_domain():
-    """record and replay join the graph of ROS_DOMAIN_ID: refuse one Fast DDS cannot use."""
-    text = os.environ.get('ROS_DOMAIN_ID', '')
-    if text.strip():
-        try:
-            _domain_id(text.strip())
-        except argparse.ArgumentTypeError as e:
-            raise ParameterError(f'ROS_DOMAIN_ID={text}: {e}') from None
-
-
-def _window_arg(text):
-    """'T0,T1' → (T0, T1) in s with 0 <= T0 < T1."""
-    parts = text.split(',')
-    try:
-        t0, t1 = (float(v) for v in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r}: expected two times in s, T0,T1 (e.g. '
-                                         '0.5,2)') from None
-    if not 0 <= t0 < t1 < float('inf'):
-        raise argparse.ArgumentTypeError(f'{text!r}: expected 0 <= T0 < T1')
-    return t0, t1
-
-
-def _check_window(window, end, what):
-    """A --window that starts before ``end`` (s), the last time of ``what``."""
-    if window is not None and window[0] >= end:
-        raise ParameterError(f'--window {window[0]:g},{window[1]:g}: {what} ends at {end:g} s')
-
-
 def _runs(args, scenario):
     """{label: controller names} of the runs asked for: the scenario's controllers, with
     --controller, or each --compare name, replacing the one on the same node."""
     if args.compare:
-        choices = _names(args.compare, '--compare')
+        choices = checks.names(args.compare, '--compare')
         repeated = sorted({c for c in choices if choices.count(c) > 1})
         if repeated:
             raise ParameterError(f"--compare names {', '.join(repeated)} more than once")
@@ -381,7 +274,7 @@ def cmd_offline(args):
     from ..core.scenario import build_plant, run_metrics
     from ..core.simulate import run
     scenario = Scenario(args.scenario, args.overrides)
-    _check_window(args.window, scenario.plant['duration'], 'the run')
+    checks.check_window(args.window, scenario.plant['duration'], 'the run')
     results = {}
     for label, names in _runs(args, scenario).items():
         snapshots = run(build_plant(scenario.plant, scenario.vehicle), scenario.laws(names),
@@ -393,7 +286,7 @@ def cmd_offline(args):
 def cmd_run(args):
     from .launcher import run_dir_for, run_graph
     scenario = Scenario(args.scenario, args.overrides)
-    _check_window(args.window, scenario.plant['duration'], 'the run')
+    checks.check_window(args.window, scenario.plant['duration'], 'the run')
     asked = _runs(args, scenario)
     # several controllers: one folder with a folder per controller and the comparison report
     base = Path(args.out) if args.out else (run_dir_for(scenario, 'compare') if args.compare
@@ -456,7 +349,7 @@ def cmd_record(args):
     from ..core.params import validate
     from ..nodes import recorder_node
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    _check_environment_domain()
+    checks.check_environment_domain()
     values = {'topics': args.topics, 'exclude': args.exclude, 'output': args.output,
               'overwrite': args.overwrite}
     values = {k: v for k, v in values.items() if v not in ('', False)}
@@ -466,7 +359,8 @@ def cmd_record(args):
     try:
         re.compile(checked['exclude'])
     except re.error as e:
-        raise ParameterError(f"--exclude {checked['exclude']!r} is not a regular expression ({e})") from None
+        raise ParameterError(f"--exclude {checked['exclude']!r} is not a regular expression "
+                             f'({e})') from None
     output = Path(checked['output'] or '.')
     if checked['output'] and output.is_dir():
         raise ParameterError(f'{output} is a folder; name the .mcap file to write')
@@ -490,7 +384,7 @@ def cmd_replay(args):
     from ..bag.reader import open_recording
     from .replay import ReplayOptions, parse_remaps, play
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    _check_environment_domain()
+    checks.check_environment_domain()
     try:
         options = ReplayOptions(rate=args.rate, loop=args.loop, topics=comma_list(args.topics),
                                 exclude=args.exclude, remap=parse_remaps(args.remap),
@@ -526,7 +420,7 @@ def cmd_analyze(args):
         while label in runs:     # two recordings with the same folder name
             label += "'"
         runs[label] = run
-    _check_window(args.window, max(run.snapshots[-1].t for run in runs.values()),
+    checks.check_window(args.window, max(run.snapshots[-1].t for run in runs.values()),
                   'the recorded run')
     metrics = {label: run.metrics for label, run in runs.items()}
     report = write_report(runs, Path(args.plots), args.window)[0] if args.plots else None
@@ -556,12 +450,12 @@ def cmd_faults(args):
     from ..core.faults import parse_faults
     from .fault_table import FaultCase, as_json, fault_table, summary, table_text
     try:
-        onsets = [float(t) for t in _names(args.onsets, '--onsets')]
+        onsets = [float(t) for t in checks.names(args.onsets, '--onsets')]
     except ValueError:
         raise ParameterError(f'--onsets {args.onsets!r}: expected times in s, e.g. 1.5,3') from None
     if not all(0.0 <= t < float('inf') for t in onsets):
         raise ParameterError(f'--onsets {args.onsets}: times must be finite and >= 0 s')
-    wheels, kinds = _names(args.wheels, '--wheels'), _names(args.kinds, '--kinds')
+    wheels, kinds = checks.names(args.wheels, '--wheels'), checks.names(args.kinds, '--kinds')
     unknown = sorted(set(wheels) - set(hm.WHEELS))
     if unknown:
         raise ParameterError(f"--wheels: {', '.join(unknown)} not among {', '.join(hm.WHEELS)}")

@@ -1,0 +1,119 @@
+"""The command line's argument checks: argparse types that refuse a bad value with one line
+before anything starts, and the checks that need the scenario or the environment."""
+import argparse
+import os
+from pathlib import Path
+
+from ..core.params import ParameterError
+
+
+class Parser(argparse.ArgumentParser):
+    """A usage error is one line on stderr (exit 2), pointing to --help."""
+
+    def error(self, message):
+        self.exit(2, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
+
+
+def number(text, ok, what):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+    if not ok(value):
+        raise argparse.ArgumentTypeError(f'{text} is not {what}')
+    return value
+
+
+def positive(text):
+    return number(text, lambda v: 0 < v < float('inf'), 'a positive number')
+
+
+def non_negative(text):
+    return number(text, lambda v: 0 <= v < float('inf'), 'a number >= 0')
+
+
+def bench_duration(text):
+    return number(text, lambda v: 0 < v <= 600.0, 'in (0, 600] s')
+
+
+def count(text):
+    value = number(text, lambda v: v >= 1 and v.is_integer() and v < float('inf'),
+                    'a whole number >= 1')
+    return int(value)
+
+
+def domain_id(text):
+    """A ROS_DOMAIN_ID that Fast DDS accepts with discovery on this host: 0–101."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a whole number') from None
+    if not 0 <= value <= 101:
+        raise argparse.ArgumentTypeError(f'{value} is outside 0-101, the domain ids Fast DDS can '
+                                         'use on one host')
+    return value
+
+
+#: the file types matplotlib writes (the --plot file's suffix picks one)
+FIGURE_TYPES = ('png', 'pdf', 'svg', 'svgz', 'eps', 'ps', 'jpg', 'jpeg', 'tif', 'tiff', 'webp')
+
+
+def figure_file(text):
+    """A figure path whose folder exists and whose suffix matplotlib writes."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f'{text} is a folder; name a file, e.g. '
+                                         f'{path / "run.png"}')
+    if not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f'{text}: no folder {path.parent}')
+    if path.suffix.lower().lstrip('.') not in FIGURE_TYPES:
+        raise argparse.ArgumentTypeError(f"{text}: the suffix must name a figure type: "
+                                         f"{', '.join(FIGURE_TYPES)}")
+    return text
+
+
+def folder(text):
+    """A folder that exists or can be made (not a file)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError('an empty folder name')
+    existing = next((p for p in [Path(text), *Path(text).parents] if p.exists()), Path('.'))
+    if not existing.is_dir():
+        raise argparse.ArgumentTypeError(f'{text}: {existing} is a file, not a folder')
+    return text
+
+
+def names(text, option):
+    """The comma-separated items of an option; an empty list or an empty item is refused."""
+    items = [item.strip() for item in text.split(',')]
+    if not all(items):
+        raise ParameterError(f'{option} {text!r}: expected A,B,... with no empty item')
+    return items
+
+
+def check_environment_domain():
+    """record and replay join the graph of ROS_DOMAIN_ID: refuse one Fast DDS cannot use."""
+    text = os.environ.get('ROS_DOMAIN_ID', '')
+    if text.strip():
+        try:
+            domain_id(text.strip())
+        except argparse.ArgumentTypeError as e:
+            raise ParameterError(f'ROS_DOMAIN_ID={text}: {e}') from None
+
+
+def window(text):
+    """'T0,T1' → (T0, T1) in s with 0 <= T0 < T1."""
+    parts = text.split(',')
+    try:
+        t0, t1 = (float(v) for v in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r}: expected two times in s, T0,T1 (e.g. '
+                                         '0.5,2)') from None
+    if not 0 <= t0 < t1 < float('inf'):
+        raise argparse.ArgumentTypeError(f'{text!r}: expected 0 <= T0 < T1')
+    return t0, t1
+
+
+def check_window(window, end, what):
+    """A --window that starts before ``end`` (s), the last time of ``what``."""
+    if window is not None and window[0] >= end:
+        raise ParameterError(f'--window {window[0]:g},{window[1]:g}: {what} ends at {end:g} s')
