@@ -327,7 +327,8 @@ def _read_records(rec, path, data, size, bag_offers, alone):
                      f'{_plural(chunks, "complete chunk")}')
     if lost_chunks:
         lines.append(f'damaged: {_plural(lost_chunks, "chunk")} failed the CRC check and '
-                     f'{"was" if lost_chunks == 1 else "were"} skipped with their messages')
+                     + ('was skipped with its messages' if lost_chunks == 1
+                        else 'were skipped with their messages'))
     if orphans:
         lines.append(f'{_plural(orphans, "message")} of channels defined only in the damaged part '
                      'skipped')
