@@ -45,10 +45,15 @@ def _read_yaml(path):
     except UnicodeDecodeError:
         raise ConfigFileError(f'{path} is not a text file (not UTF-8)') from None
     except yaml.YAMLError as e:
-        mark = getattr(e, 'problem_mark', None)
-        problem = getattr(e, 'problem', None) or type(e).__name__
-        raise ConfigFileError(f'{path} is not valid YAML: {problem}'
-                              + (f' (line {mark.line + 1}, column {mark.column + 1})' if mark else '')) from None
+        raise ConfigFileError(f'{path} is not valid YAML: {yaml_problem(e)}') from None
+
+
+def yaml_problem(error):
+    """What a yaml.YAMLError says is wrong, in one line: its problem and where
+    ('expected ',' or ']' (line 2, column 3)')."""
+    mark = getattr(error, 'problem_mark', None)
+    problem = getattr(error, 'problem', None) or type(error).__name__
+    return problem + (f' (line {mark.line + 1}, column {mark.column + 1})' if mark else '')
 
 
 def vehicle_path(name_or_path):
@@ -119,15 +124,25 @@ def parse_override(text):
     try:
         value = yaml.safe_load(raw)
     except yaml.YAMLError as e:
-        problem = getattr(e, 'problem', None) or type(e).__name__
-        raise ParameterError(f'--set {text}: the value is not valid YAML ({problem}); quote a '
-                             "string: NAME='...'") from None
+        raise ParameterError(f'--set {text}: the value is not valid YAML ({yaml_problem(e)}); '
+                             "quote a string: NAME='...'") from None
     if isinstance(value, str):
         try:
             value = float(value)   # YAML 1.1 reads 1e6 (no dot) as a string
         except ValueError:
             pass
     return name.strip(), value
+
+
+def split_override(text):
+    """(node, 'NAME=VALUE') of a --set item 'NAME=VALUE' (node ``**``: every node that declares
+    NAME) or 'NODE:NAME=VALUE'."""
+    if '=' not in text:
+        raise ParameterError(f'--set expects NAME=VALUE or NODE:NAME=VALUE, got {text!r}')
+    if ':' not in text.split('=', 1)[0]:
+        return ALL_NODES, text
+    node, _, assignment = text.partition(':')
+    return node.strip().lstrip('/'), assignment
 
 
 def write_params_file(path, sections):
@@ -213,11 +228,7 @@ class Scenario:
         return nodes
 
     def _add_override(self, text):
-        if '=' not in text:
-            raise ParameterError(f'--set expects NAME=VALUE or NODE:NAME=VALUE, got {text!r}')
-        target = text.split('=', 1)[0]
-        node, _, assignment = text.partition(':') if ':' in target else (ALL_NODES, '', text)
-        node = node.strip().lstrip('/')
+        node, assignment = split_override(text)
         name, value = parse_override(assignment)
         declared = [p for n, schema in self.schemas.items() if node in (ALL_NODES, n)
                     for p in schema if p.name == name]

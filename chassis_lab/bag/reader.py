@@ -18,6 +18,7 @@ from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkInde
 from mcap.stream_reader import breakup_chunk
 import yaml
 
+from ..config import yaml_problem
 from .qos import load_profiles
 
 
@@ -54,6 +55,7 @@ class Recording:
     messages: list = field(default_factory=list)     #: RawMessage, by log time
     metadata: dict = field(default_factory=dict)     #: MCAP metadata records, name → dict
     recovery: list = field(default_factory=list)     #: one line per file that was not closed
+    damaged: bool = False     #: bytes inside a file were not what was written (not only cut short)
 
     @property
     def complete(self):
@@ -105,9 +107,7 @@ def _bag_info(path, meta_file):
     try:
         info = yaml.safe_load(meta_file.read_text(errors='replace'))
     except yaml.YAMLError as e:
-        where = getattr(e, 'problem_mark', None)
-        raise RecordingError(f'{meta_file}: not valid YAML'
-                             + (f' (line {where.line + 1})' if where else '')) from None
+        raise RecordingError(f'{meta_file}: not valid YAML ({yaml_problem(e)})') from None
     info = info.get('rosbag2_bagfile_information') if isinstance(info, dict) else None
     if not isinstance(info, dict):
         raise RecordingError(f'{meta_file}: no rosbag2_bagfile_information mapping')
@@ -246,6 +246,9 @@ def _read_records(rec, path, data, size, bag_offers, alone):
     record end the walk there, and it goes on at the next intact chunk, if any."""
     schemas, channels, pending = {}, {}, []
     chunks, lost_chunks, before = 0, 0, len(rec.messages)
+
+    def take(records):     # messages of a channel not declared yet wait in `pending`
+        pending.extend(r for r in records if not _take(rec, r, schemas, channels, bag_offers))
     read_at, indexed = set(), []       # where chunks were read; the summary's chunk index
     skipped, ended = [], 'no footer'      # skipped: offsets where no readable record was
     at = len(MCAP0_MAGIC)
@@ -282,9 +285,7 @@ def _read_records(rec, path, data, size, bag_offers, alone):
             read_at.add(at)
         elif isinstance(record, ChunkIndex):
             indexed.append(record.chunk_start_offset)
-        for r in parts:
-            if not _take(rec, r, schemas, channels, bag_offers):
-                pending.append(r)
+        take(parts)
         at = end
         if isinstance(record, Footer):
             ended = 'footer'
@@ -301,9 +302,7 @@ def _read_records(rec, path, data, size, bag_offers, alone):
             continue
         read_at.add(offset)
         chunks += 1
-        for r in parts:
-            if not _take(rec, r, schemas, channels, bag_offers):
-                pending.append(r)
+        take(parts)
     lost_chunks = max(lost_chunks, len(set(indexed) - read_at))
     # Messages whose channel was defined in a lost chunk: the summary section repeats every
     # schema and channel, so they may be known by now.
@@ -312,7 +311,9 @@ def _read_records(rec, path, data, size, bag_offers, alone):
     if not kept and not schemas and not chunks and alone:
         raise RecordingError(f'{path}: no readable record after the MCAP magic ({ended})')
     lines = []
-    if ended == 'the file ends inside a record' and len(skipped) == 1 and not lost_chunks:
+    cut_only = ended == 'the file ends inside a record' and len(skipped) == 1 and not lost_chunks
+    rec.damaged = rec.damaged or bool(lost_chunks or (skipped and not cut_only))
+    if cut_only:
         lines.append(f'cut short (its recorder was killed, or the copy is incomplete): the last '
                      f'{size - skipped[0]} bytes are not a complete record; recovered '
                      f'{kept} messages in {_plural(chunks, "complete chunk")}')

@@ -169,8 +169,7 @@ def recording_summary(run):
                       ' (no status from plant_node)'))
     if missing:
         where = ', '.join(f'{a:.3f}–{b:.3f} s' for a, b in gaps[:5]) + (' …' if len(gaps) > 5 else '')
-        cause = ('lost with the damaged part of the file' if any('damaged' in line for line in
-                                                                  rec.recovery)
+        cause = ('lost with the damaged part of the file' if rec.damaged
                  else 'the recorder lost them: a machine too busy for it')
         lines.append(f'- **{missing} states missing** ({cause}); gaps after '
                      f'{where or "the last state"}')

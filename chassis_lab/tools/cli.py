@@ -284,7 +284,7 @@ def cmd_offline(args):
 
 
 def cmd_run(args):
-    from .launcher import run_dir_for, run_graph
+    from .launcher import refuse_used_folder, run_dir_for, run_graph
     scenario = Scenario(args.scenario, args.overrides)
     checks.check_window(args.window, scenario.plant['duration'], 'the run')
     asked = _runs(args, scenario)
@@ -295,9 +295,8 @@ def cmd_run(args):
         scenario.recorder_values()
         for name in asked:
             out = base / name if base is not None and args.compare else base
-            if out is not None and (out / 'recording.mcap').exists():
-                raise ParameterError(f'{out} holds a recording already; name another run folder '
-                                     '(--out)')
+            if out is not None:
+                refuse_used_folder(out)
     results, runs = {}, {}
     for name, controllers in asked.items():
         if not args.quiet and not args.json:
@@ -326,19 +325,15 @@ def cmd_run(args):
 
 
 def _recorder_overrides(items):
-    """{name: value} of record's --set NAME=VALUE (or recorder_node:NAME=VALUE) items, with the
-    values read as run reads them; another node's name is refused."""
+    """{name: value} of record's --set items, in run's forms (NAME=VALUE, recorder_node:NAME=VALUE);
+    another node's name is refused."""
     from ..bag.recorder import RECORDER_NODE
-    from ..config import parse_override
+    from ..config import ALL_NODES, parse_override, split_override
     values = {}
     for item in items:
-        target = item.split('=', 1)[0]
-        node, _, assignment = item.partition(':') if ':' in target else ('', '', item)
-        if node.strip().lstrip('/') not in ('', RECORDER_NODE):
+        node, assignment = split_override(item)
+        if node not in (ALL_NODES, RECORDER_NODE):
             raise ParameterError(f'--set {item}: record runs {RECORDER_NODE} only')
-        if '=' not in assignment:
-            raise ParameterError(f'--set expects NAME=VALUE or {RECORDER_NODE}:NAME=VALUE, got '
-                                 f'{item!r}')
         name, value = parse_override(assignment)
         values[name] = value
     return values

@@ -51,8 +51,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     scenario.observers(controllers)
     label = '+'.join(controllers)
     out = Path(out_dir) if out_dir else run_dir_for(scenario, label)
-    if record and (out / 'recording.mcap').exists():
-        raise ParameterError(f'{out} holds a recording already; name another run folder (--out)')
+    if record:
+        refuse_used_folder(out)
     out.mkdir(parents=True, exist_ok=True)
     domain = domain_id if domain_id is not None else pick_domain_id(
         avoid=[os.environ.get('ROS_DOMAIN_ID', '')])
@@ -150,6 +150,12 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         info['recording'] = _report_recording(recording, label, len(snapshots))
     (out / 'metrics.json').write_text(json.dumps({'metrics': metrics, 'run': info}, indent=1))
     return snapshots, metrics, info
+
+
+def refuse_used_folder(out):
+    """ParameterError when run folder ``out`` holds a recording already (never overwritten)."""
+    if (Path(out) / 'recording.mcap').exists():
+        raise ParameterError(f'{out} holds a recording already; name another run folder (--out)')
 
 
 def graph_parameters(scenario, controllers, mode=None, recording=None, stats_file=None):
