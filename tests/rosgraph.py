@@ -1,5 +1,7 @@
 """Helpers for topic-level tests: a test node in its own rclpy context, and real node processes."""
+import contextlib
 from contextlib import contextmanager
+import io
 import os
 from pathlib import Path
 import signal
@@ -74,6 +76,19 @@ def chassis_lab_process(*args, **kwargs):
     SIGINT at its default so that a test can stop it as Ctrl-C would."""
     return subprocess.Popen([*CLI, *map(str, args)], cwd=ROOT, text=True,
                             preexec_fn=_default_sigint, **kwargs)
+
+
+def chassis_lab_in_process(args):
+    """(exit code, stdout, stderr) of the chassis-lab command line run in this process."""
+    from chassis_lab.tools import cli
+    out, err = io.StringIO(), io.StringIO()
+    code = 0
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            cli.main([str(a) for a in args])
+        except SystemExit as e:
+            code = e.code
+    return code, out.getvalue(), err.getvalue()
 
 
 def processes_mentioning(text):

@@ -1,15 +1,13 @@
 """Every chassis-lab subcommand given a missing file, a folder where a file is expected, an
 unknown option and an out-of-range value: exit code 2 (usage) or 1 (runtime) and one line on
 stderr that names the problem; nothing starts, nothing is written to stdout."""
-import contextlib
-import io
 import subprocess
 
 import pytest
 
 from chassis_lab.tools import cli
 from conftest import SCENARIOS
-from rosgraph import chassis_lab_process
+from rosgraph import chassis_lab_in_process as run_cli, chassis_lab_process
 
 BUMP = str(SCENARIOS / 'bump_80kmh.yaml')
 LANE = str(SCENARIOS / 'dry_lane_change_30ms.yaml')
@@ -17,18 +15,6 @@ LANE = str(SCENARIOS / 'dry_lane_change_30ms.yaml')
 
 def subcommands():
     return sorted(cli.build_parser().commands)
-
-
-def run_cli(args):
-    """(exit code, stdout, stderr) of chassis-lab ``args`` in this process."""
-    out, err = io.StringIO(), io.StringIO()
-    code = 0
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            cli.main([str(a) for a in args])
-        except SystemExit as e:
-            code = e.code
-    return code, out.getvalue(), err.getvalue()
 
 
 #: per subcommand: {case: (arguments, words the message must hold)}; 'file' and 'folder' cases

@@ -5,7 +5,6 @@ with one line naming the file and the problem; never a traceback.
 
 The expected message counts come from the file's own chunk index, read with the mcap library's
 record types, not from the reader under test."""
-import contextlib
 import io
 import json
 import shutil
@@ -26,9 +25,8 @@ from chassis_lab.bag.writer import BagWriter
 from chassis_lab.config import Scenario
 from chassis_lab.core.scenario import build_plant
 from chassis_lab.core.simulate import run
-from chassis_lab.tools import cli
 from conftest import SCENARIOS
-from rosgraph import chassis_lab_process
+from rosgraph import chassis_lab_in_process, chassis_lab_process
 from test_bag import FIXTURES
 
 CHUNK_BYTES = 8192
@@ -210,14 +208,7 @@ def test_a_directory_without_metadata_reads_its_mcap_files_or_says_there_are_non
 
 def analyze(path, *args):
     """(exit code, stdout, stderr) of chassis-lab analyze in this process."""
-    out, err = io.StringIO(), io.StringIO()
-    code = 0
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            cli.main(['analyze', str(path), *args])
-        except SystemExit as e:
-            code = e.code
-    return code, out.getvalue(), err.getvalue()
+    return chassis_lab_in_process(['analyze', path, *args])
 
 
 def test_analyze_of_damaged_recordings_reports_or_names_the_file(recording, tmp_path):
