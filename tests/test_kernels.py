@@ -113,3 +113,84 @@ def test_contact_test_says_clear_only_where_no_contact_force_acts():
         contact += acts
     assert clear > 1000 and contact > 300
     assert not kernels.clear_of_contact(np.full(14, np.nan), np.zeros(4), model.G, ride._contact)
+
+
+@needs_numba
+@pytest.mark.parametrize('name', ['iso3888_1', 'circle_left', 'right_angles'])
+def test_pursuit_steer_equals_the_numpy_driver_to_the_bit(name, monkeypatch):
+    path = PATHS[name]
+    driver = drv.PurePursuit(path, drv.PurePursuitParams(wheelbase=2.7, rear_axle=1.3))
+    rng = np.random.default_rng(11)
+    k = rng.integers(0, len(path.points), 1500)
+    poses = np.column_stack([path.points[k] + rng.normal(0.0, [1.0, 1.0], (1500, 2)),
+                             rng.uniform(-np.pi, np.pi, 1500), rng.uniform(-5.0, 40.0, 1500)])
+    poses = np.concatenate([poses, [[path.points[0, 0] - 40.0, 25.0, 0.3, 20.0]]])   # far off
+    compiled = [driver.steer(0.0, *pose) for pose in poses]
+    monkeypatch.setenv('CHASSIS_LAB_NO_NUMBA', '1')
+    assert compiled == [driver.steer(0.0, *pose) for pose in poses]
+
+
+def _full_runs(name, overrides, commands):
+    """Snapshots of the same full-car run stepped by the compiled step and by the reference."""
+    scenario = Scenario(SCENARIOS / f'{name}.yaml', overrides)
+    runs = []
+    for kernel in (True, False):
+        plant = build_plant(scenario.plant, scenario.vehicle)
+        plant.reset()
+        assert plant.compiled
+        plant.compiled = kernel
+        snaps = [plant.snapshot()]
+        while not plant.finished:
+            plant.step(commands(plant.k))
+            snaps.append(plant.snapshot())
+        runs.append((plant, snaps))
+    return runs
+
+
+@needs_numba
+@pytest.mark.parametrize('name, overrides', [
+    ('full_iso3888_rough_80kmh', ['duration=5']),       # the rough road lifts a wheel
+    ('full_graph_iso3888_rough_outage', ['duration=2.5', 'driver.brake_torque=300', 'driver.brake_start=1.0']),
+])
+def test_compiled_full_step_equals_the_reference_step_to_the_bit(name, overrides):
+    def commands(k):
+        wave = np.sin(0.01 * k + np.arange(4))
+        return {'suspension': 800.0 * wave, 'torque': 150.0 * wave[::-1]}
+    (kernel, fast), (reference, slow) = _full_runs(name, overrides, commands)
+    for a, b in zip(fast, slow):
+        for field in ('x', 'u', 'h', 'torque', 'wheel_angle', 'road', 'road_rate', 'mu',
+                      'tyre_load', 'distance', 'speed', 'steer', 'brake'):
+            assert np.array_equal(getattr(a, field), getattr(b, field)), (field, a.step)
+    assert kernel.liftoffs.sum() > 0 or name != 'full_iso3888_rough_80kmh'
+    assert kernel.counters() == reference.counters()
+    assert np.array_equal(kernel.body_moment, reference.body_moment)
+    assert (kernel.spun_out, kernel.reversed) == (reference.spun_out, reference.reversed)
+
+
+@needs_numba
+@pytest.mark.parametrize('overrides, spoil, message', [
+    ([], lambda p: p.h.__setitem__(0, np.nan), 'non-finite'),
+    ([], lambda p: p.x.__setitem__(10, np.inf), 'non-finite'),
+    (['bound.displacement=0.004'], None, 'heave exceeded'),
+    (['bound.angle=0.0002'], None, 'roll or pitch exceeded'),
+    (['bound.speed=22.25'], None, r'speed exceeded 22.25 m/s'),
+    (['bound.wheel_speed=80'], None, 'wheel speed exceeded 80'),
+])
+@pytest.mark.filterwarnings('ignore:invalid value:RuntimeWarning')
+def test_compiled_full_step_fails_as_the_reference_does(overrides, spoil, message):
+    from chassis_lab.core.plant import DivergenceError
+    scenario = Scenario(SCENARIOS / 'full_iso3888_rough_80kmh.yaml', ['duration=3', *overrides])
+    texts = []
+    for kernel in (True, False):
+        plant = build_plant(scenario.plant, scenario.vehicle)
+        plant.reset()
+        plant.compiled = kernel
+        for _ in range(20):
+            plant.step({})
+        if spoil:
+            spoil(plant)
+        with pytest.raises(DivergenceError, match=message) as caught:
+            while True:
+                plant.step({'torque': np.full(4, 200.0)})
+        texts.append(str(caught.value))
+    assert texts[0] == texts[1]

@@ -113,3 +113,24 @@ def test_handling_car_that_spins_is_a_result_and_a_nan_an_error():
     plant.h[hm.VX] = float('nan')
     with pytest.raises(DivergenceError, match='non-finite'):
         plant.step({})
+
+
+@pytest.mark.parametrize('name, overrides', [
+    ('j_turn_25ms', ['driver.type=step', 'duration=0.8']),         # a jump at t0 = 0.5 s
+    ('dry_lane_change_30ms', ['duration=1.0']),
+    ('iso3888_80kmh', ['duration=1.0']),                            # pure pursuit on the pose
+])
+def test_each_snapshot_carries_the_steering_angle_its_driver_sets_at_its_own_instant(name, overrides):
+    """Snapshot k's steering angle is the driver's at t_k and the pose of t_k (not at t_k−1: a
+    time-based driver one step late would start a step steer one step after t0)."""
+    from chassis_lab.core import handling as hm
+    s = Scenario(SCENARIOS / f'{name}.yaml', overrides)
+    plant = build_plant(s.plant, s.vehicle)
+    snaps = simulate.run(plant)
+    want = [plant.driver.steer(snap.step * plant.dt, snap.h[hm.POS_X], snap.h[hm.POS_Y], snap.h[hm.YAW],
+                               snap.h[hm.VX]) for snap in snaps]
+    assert [snap.steer for snap in snaps] == want
+    assert any(want)
+    if name == 'j_turn_25ms':
+        at_t0 = next(snap for snap in snaps if snap.stamp_ns == 500_000_000)
+        assert at_t0.steer == pytest.approx(0.03) and snaps[499].steer == 0.0

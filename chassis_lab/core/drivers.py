@@ -8,6 +8,7 @@ Every driver has ``steer(t, X, Y, psi, v) -> δ`` and is a frozen dataclass of i
 with no state between calls: the same arguments always give the same angle.
 """
 from dataclasses import dataclass
+from functools import cached_property
 import math
 
 import numpy as np
@@ -301,6 +302,11 @@ class PurePursuit:
     path: Path
     params: PurePursuitParams
 
+    @cached_property
+    def _kernel_params(self):
+        p = self.params
+        return np.array([p.lookahead, p.lookahead_gain, p.wheelbase, p.steer_limit, GRID_CELL])
+
     def lookahead(self, v):
         """Look-ahead distance along the path at speed v, m."""
         return self.params.lookahead + self.params.lookahead_gain * abs(v)
@@ -313,6 +319,16 @@ class PurePursuit:
         return self.path.point_at(s + self.lookahead(v)), rear
 
     def steer(self, t, X, Y, psi, v):
+        if compiled():      # one compiled call when the rear axle is near the path (kernels)
+            path, p = self.path, self.params
+            rx, ry = X - p.rear_axle * math.cos(psi), Y - p.rear_axle * math.sin(psi)
+            near = path._cells.get(_cell((rx, ry), GRID_CELL))
+            if near is not None:
+                delta = kernels.pursuit_steer(float(rx), float(ry), float(psi), float(v), near,
+                                              path.points, path._seg, path._len, path._unit,
+                                              path.s, path._loop_code, self._kernel_params)
+                if delta == delta:
+                    return delta
         goal, rear = self.goal(X, Y, psi, v)
         dx, dy = goal - rear
         distance = math.hypot(dx, dy)

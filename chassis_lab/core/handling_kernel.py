@@ -29,7 +29,7 @@ from . import handling as hm
 from . import tyre
 from .integrate import integrate
 from .jit import enabled as numba_available, jit as _jit, numba
-from .kernels import maximum as _maximum
+from .kernels import maximum as _maximum, py_hypot as _py_hypot
 
 __all__ = ['HandlingKernel', 'NumpyHandling', 'handling_dynamics', 'numba_available',
            'MAX_SUBSTEPS']
@@ -80,71 +80,6 @@ def _pack(params, slip, dt, max_substeps, longitudinal=tyre.THESIS_LONGITUDINAL,
     if slip.combined == 'ellipse' and not (longitudinal.a0 > 1.0 and lateral.a0 > 1.0):
         raise ValueError('the combined-slip ellipse needs Magic Formula curves with C > 1')
     return c
-
-
-# --- scalar helpers: numpy's semantics, one value at a time -----------------------------------
-
-@_jit
-def _py_hypot(x, y):
-    """CPython 3.10/3.11 ``math.hypot(x, y)`` (Modules/mathmodule.c, vector_norm): lossless
-    scaling, Veltkamp–Dekker squaring, compensated sums and one differential correction, so that
-    it is the same number as the reference's ``math.hypot`` (libm's hypot is not always)."""
-    ax, ay = abs(x), abs(y)
-    mx = 0.0
-    if ax > mx:
-        mx = ax
-    if ay > mx:
-        mx = ay
-    if math.isinf(mx):
-        return mx
-    if ax != ax or ay != ay:
-        return math.nan
-    if mx == 0.0:
-        return mx
-    _, max_e = math.frexp(mx)
-    csum, frac1, frac2, frac3 = 1.0, 0.0, 0.0, 0.0
-    if max_e >= -1023:
-        scale = math.ldexp(1.0, -max_e)
-        for k in range(2):
-            v = (ax if k == 0 else ay) * scale
-            t = v * 134217729.0
-            hi = t - (t - v)
-            lo = v - hi
-            v = hi * hi
-            old = csum
-            csum += v
-            frac1 += (old - csum) + v
-            v = 2.0 * hi * lo
-            old = csum
-            csum += v
-            frac2 += (old - csum) + v
-            frac3 += lo * lo
-        h = math.sqrt(csum - 1.0 + (frac1 + frac2 + frac3))
-        t = h * 134217729.0
-        hi = t - (t - h)
-        lo = h - hi
-        v = -hi * hi
-        old = csum
-        csum += v
-        frac1 += (old - csum) + v
-        v = -2.0 * hi * lo
-        old = csum
-        csum += v
-        frac2 += (old - csum) + v
-        v = -lo * lo
-        old = csum
-        csum += v
-        frac3 += (old - csum) + v
-        v = csum - 1.0 + (frac1 + frac2 + frac3)
-        h += v / (2.0 * h)
-        return h / scale
-    for k in range(2):               # subnormal max: divide by it instead of scaling
-        v = (ax if k == 0 else ay) / mx
-        v = v * v
-        old = csum
-        csum += v
-        frac1 += (old - csum) + v
-    return mx * math.sqrt(csum - 1.0 + frac1)
 
 
 # --- Magic Formula (tyre.py) ------------------------------------------------------------------

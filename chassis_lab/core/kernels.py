@@ -10,7 +10,9 @@ random inputs), or, for the contact test, only answers where the answer cannot d
 rounding and leaves the rest to the reference.
 
 - :func:`project_point`, :func:`point_at`: ``drivers.Path._project`` and ``Path.point_at`` for
-  one point (``loop_from`` passed as −1 for an open path);
+  one point (``loop_from`` passed as −1 for an open path); :func:`pursuit_steer`:
+  ``drivers.PurePursuit.steer`` from the rear axle's position on;
+- :func:`py_hypot`: CPython's ``math.hypot`` (the reference's, where libm's may differ);
 - :func:`corner_inputs_at`: ``road.Road.corner_inputs`` at one distance;
 - :func:`clear_of_contact`: True when no contact force of ``ride.RideModel.contact_forces``
   can act, with a margin far above rounding;
@@ -56,6 +58,88 @@ def project_point(px, py, index, points, seg, length, unit, s, loop_from):
         tx, ty = tx + unit[prev, 0], ty + unit[prev, 1]
     side = np.sign(tx * dy - ty * dx)
     return s[i] + ti * length[i], side * math.hypot(dx, dy)
+
+
+@jit
+def py_hypot(x, y):
+    """CPython 3.10/3.11 ``math.hypot(x, y)`` (Modules/mathmodule.c, vector_norm): lossless
+    scaling, Veltkamp–Dekker squaring, compensated sums and one differential correction, so that
+    it is the same number as the reference's ``math.hypot`` (libm's hypot is not always)."""
+    ax, ay = abs(x), abs(y)
+    mx = 0.0
+    if ax > mx:
+        mx = ax
+    if ay > mx:
+        mx = ay
+    if math.isinf(mx):
+        return mx
+    if ax != ax or ay != ay:
+        return math.nan
+    if mx == 0.0:
+        return mx
+    _, max_e = math.frexp(mx)
+    csum, frac1, frac2, frac3 = 1.0, 0.0, 0.0, 0.0
+    if max_e >= -1023:
+        scale = math.ldexp(1.0, -max_e)
+        for k in range(2):
+            v = (ax if k == 0 else ay) * scale
+            t = v * 134217729.0
+            hi = t - (t - v)
+            lo = v - hi
+            v = hi * hi
+            old = csum
+            csum += v
+            frac1 += (old - csum) + v
+            v = 2.0 * hi * lo
+            old = csum
+            csum += v
+            frac2 += (old - csum) + v
+            frac3 += lo * lo
+        h = math.sqrt(csum - 1.0 + (frac1 + frac2 + frac3))
+        t = h * 134217729.0
+        hi = t - (t - h)
+        lo = h - hi
+        v = -hi * hi
+        old = csum
+        csum += v
+        frac1 += (old - csum) + v
+        v = -2.0 * hi * lo
+        old = csum
+        csum += v
+        frac2 += (old - csum) + v
+        v = -lo * lo
+        old = csum
+        csum += v
+        frac3 += (old - csum) + v
+        v = csum - 1.0 + (frac1 + frac2 + frac3)
+        h += v / (2.0 * h)
+        return h / scale
+    for k in range(2):               # subnormal max: divide by it instead of scaling
+        v = (ax if k == 0 else ay) / mx
+        v = v * v
+        old = csum
+        csum += v
+        frac1 += (old - csum) + v
+    return mx * math.sqrt(csum - 1.0 + frac1)
+
+
+@jit
+def pursuit_steer(rx, ry, psi, v, near, points, seg, length, unit, s, loop_from, params):
+    """``drivers.PurePursuit.steer`` aimed from the rear axle at (rx, ry), heading ``psi``,
+    speed ``v``, projecting onto the segments ``near`` (params: look-ahead L0 m, gain s,
+    wheelbase m, steering limit rad, and the projection's trust radius m); NaN when the nearest
+    point found is not within the trust radius (the caller projects on the whole path)."""
+    station, offset = project_point(rx, ry, near, points, seg, length, unit, s, loop_from)
+    if not abs(offset) < params[4]:
+        return math.nan
+    gx, gy = point_at(station + (params[0] + params[1] * abs(v)), points, unit, s, loop_from)
+    dx, dy = gx - rx, gy - ry
+    distance = py_hypot(dx, dy)
+    if distance < 1e-9:
+        return 0.0
+    alpha = math.atan2(dy, dx) - psi
+    delta = math.atan(2.0 * params[2] * math.sin(alpha) / distance)
+    return min(max(delta, -params[3]), params[3])
 
 
 @jit
@@ -167,7 +251,7 @@ def maximum(a, b):
 
 
 @jit
-def _contact_forces(x, z_r, G, contact, stop_k, stops, lift):
+def contact_forces_into(x, z_r, G, contact, stop_k, stops, lift):
     """``ride.RideModel.contact_forces`` into ``stops``, ``lift`` (stop rates ``stop_k`` = k1, k3)."""
     d = np.dot(x[:3], G) - x[3:7]
     for c in range(4):
@@ -206,9 +290,9 @@ def contact_substeps(x, u, coupling, s0, s1, fractions, wheelbase, Phi, Gu, G0, 
         linear = np.dot(Phi, x) + np.dot(Gu, u) + np.dot(G0, wa) + np.dot(G1, wb)
         if len(coupling) > 0:
             linear = linear + np.dot(Gc, coupling)
-        _contact_forces(x, wa, G, contact, stop_k, stops_a, lift_a)
+        contact_forces_into(x, wa, G, contact, stop_k, stops_a, lift_a)
         predicted = linear + np.dot(Gu, stops_a) + np.dot(Gw, lift_a)
-        _contact_forces(predicted, wb, G, contact, stop_k, stops_b, lift_b)
+        contact_forces_into(predicted, wb, G, contact, stop_k, stops_b, lift_b)
         x = (linear + np.dot(Gu, 0.5 * (stops_a + stops_b))
              + np.dot(Gw, 0.5 * (lift_a + lift_b)))
     return x

@@ -45,6 +45,7 @@ import math
 
 import numpy as np
 
+from . import plant_kernel as fk
 from . import handling as hm
 from . import kernels
 from .handling_kernel import handling_dynamics
@@ -55,6 +56,19 @@ from .ride import HEAVE, HUB, N_DOF, PITCH, ROLL
 
 class DivergenceError(RuntimeError):
     """The state became non-finite or left its physical bounds."""
+
+
+def divergence(code, bounds, k, dt):
+    """The :class:`DivergenceError` of a failed check after step ``k`` (``code``: one of
+    ``plant_kernel``'s return codes; ``bounds``: displacement m, angle rad, speed m/s, wheel speed
+    rad/s)."""
+    t = k * dt
+    text = {fk.NON_FINITE: f'state became non-finite at step {k}',
+            fk.HEAVE_EXCEEDED: f'a heave exceeded {bounds[0]} m at t = {t:.4f} s',
+            fk.ANGLE_EXCEEDED: f'roll or pitch exceeded {bounds[1]} rad at t = {t:.4f} s',
+            fk.SPEED_EXCEEDED: f'the speed exceeded {bounds[2]} m/s at t = {t:.4f} s',
+            fk.WHEEL_EXCEEDED: f'a wheel speed exceeded {bounds[3]} rad/s at t = {t:.4f} s'}
+    return DivergenceError(text[code])
 
 
 @dataclass
@@ -246,15 +260,18 @@ class RideDynamics:
         stops, lift = self.model.contact_forces(x, w)
         return bool(np.any(stops) or np.any(lift))
 
-    def check(self, x, bounds, t):
-        limit_d, limit_a = bounds
+    @staticmethod
+    def check(x, bounds):
+        """``plant_kernel``'s code for the ride state against the bounds (displacement m, angle
+        rad): OK, HEAVE_EXCEEDED or ANGLE_EXCEEDED."""
+        limit_d, limit_a = bounds[:2]
         scaled = np.abs(x[:N_DOF]) / np.array([limit_d, limit_a, limit_a, limit_d, limit_d,
                                                 limit_d, limit_d])
         if scaled.max() <= 1.0:
-            return
+            return fk.OK
         if abs(x[HEAVE]) > limit_d or np.any(np.abs(x[HUB]) > limit_d):
-            raise DivergenceError(f'a heave exceeded {limit_d} m at t = {t:.4f} s')
-        raise DivergenceError(f'roll or pitch exceeded {limit_a} rad at t = {t:.4f} s')
+            return fk.HEAVE_EXCEEDED
+        return fk.ANGLE_EXCEEDED
 
 
 class HandlingDynamics:
@@ -279,12 +296,15 @@ class HandlingDynamics:
         return self._dynamics.accelerations(x, steer, fz, mu)
 
     @staticmethod
-    def check(x, bounds, t):
-        speed_limit, wheel_limit = bounds
+    def check(x, bounds):
+        """``plant_kernel``'s code for the handling state against the bounds (speed m/s, wheel
+        speed rad/s: ``bounds[2:]``): OK, SPEED_EXCEEDED or WHEEL_EXCEEDED."""
+        speed_limit, wheel_limit = bounds[2:]
         if abs(x[hm.VX]) > speed_limit or abs(x[hm.VY]) > speed_limit:
-            raise DivergenceError(f'the speed exceeded {speed_limit} m/s at t = {t:.4f} s')
+            return fk.SPEED_EXCEEDED
         if np.any(np.abs(x[hm.OMEGA]) > wheel_limit):
-            raise DivergenceError(f'a wheel speed exceeded {wheel_limit} rad/s at t = {t:.4f} s')
+            return fk.WHEEL_EXCEEDED
+        return fk.OK
 
 
 class _Plant:
@@ -330,16 +350,27 @@ class _Plant:
                    for kind in self.command_kinds}
         self._advance(applied)
         self.k += 1
+        self._verify()
+        self._sense()
+
+    def _verify(self):
+        """The checks after a step: a finite state within the bounds (else DivergenceError), and
+        the lift-off counters."""
         for state in (self._ride_state(), self._handling_state()):
             # x·x is finite exactly when every entry is (one call instead of a mask)
             if state is not None and not math.isfinite(state @ state):
-                raise DivergenceError(f'state became non-finite at step {self.k}')
-        self._check(self.k * self.dt)
+                raise divergence(fk.NON_FINITE, self.bounds, self.k, self.dt)
+        code = self._check()
+        if code != fk.OK:
+            raise divergence(code, self.bounds, self.k, self.dt)
         if self._off_ground.any() or self.tyre_load.min() <= 0.0:
             off = self.tyre_load <= 0.0
             self.liftoffs += off & ~self._off_ground
             self.airborne_steps += off
             self._off_ground = off
+
+    def _sense(self):
+        """What the plant reads from outside at the new instant (a driver, the road's friction)."""
 
     def _ride_state(self):
         return None
@@ -429,8 +460,8 @@ class RidePlant(_Plant):
     def _ride_state(self):
         return self.x
 
-    def _check(self, t):
-        self.ride.check(self.x, self.bounds[:2], t)
+    def _check(self):
+        return self.ride.check(self.x, self.bounds)
 
 
 class HandlingPlant(_Plant):
@@ -504,7 +535,6 @@ class HandlingPlant(_Plant):
 
     def _advance(self, applied):
         self._advance_handling(applied['torque'])
-        self._sense()
 
     def _handling_state(self):
         return self.h
@@ -518,10 +548,11 @@ class HandlingPlant(_Plant):
                                 'outside its validity'))
         return out
 
-    def _check(self, t):
-        self.handling.check(self.h, self.bounds[2:], t)
+    def _check(self):
+        code = self.handling.check(self.h, self.bounds)
         self.spun_out = self.spun_out or bool(abs(hm.side_slip(self.h)) > 0.5 * np.pi)
         self.reversed = self.reversed or bool(self.h[hm.VX] < 0.0)
+        return code
 
 
 class FullPlant(HandlingPlant):
@@ -545,6 +576,43 @@ class FullPlant(HandlingPlant):
         #: roll and pitch moments of the load transfer applied over the last step, N·m
         self.body_moment = np.zeros(2)
         super().reset()
+        #: True: each step is one call of ``plant_kernel.full_step`` (the same numbers)
+        self.compiled = compiled() and self.handling._dynamics.compiled
+        if self.compiled:
+            self._into_kernel_arrays()
+
+    def _into_kernel_arrays(self):
+        """Move the state and the counters into the kernel's two arrays; the attributes become
+        views of them (so what a caller writes into ``x`` or ``h`` is stepped from)."""
+        s, n = np.empty(fk.N_S), np.zeros(fk.N_COUNTS, dtype=np.int64)
+        for name, at, size in (('x', fk.S_X, fk.N_RIDE), ('h', fk.S_H, fk.N_HANDLING),
+                               ('wheel_angle', fk.S_ANGLE, 4), ('road_height', fk.S_ROAD, 4),
+                               ('road_rate', fk.S_RATE, 4), ('tyre_load', fk.S_LOAD, 4),
+                               ('body_moment', fk.S_MOMENT, 2)):
+            s[at:at + size] = getattr(self, name)
+            setattr(self, name, s[at:at + size])
+        s[fk.S_DISTANCE] = self.distance
+        self.liftoffs, self.airborne_steps = n[fk.N_LIFTOFFS:][:4], n[fk.N_AIRBORNE:][:4]
+        self._s, self._n = s, n
+        if not hasattr(self, '_rc'):
+            self._rc, self._road = self._kernel_constants(), fk.pack_road(self.road)
+
+    def _kernel_constants(self):
+        ride, model = self.ride, self.model
+        linear = not model.options.nonlinear
+        sub = ride.discrete if linear else ride._sub
+        matrices = dict(phi=ride.discrete.Phi, gu=ride.discrete.Gu, g0=ride.discrete.G0,
+                        g1=ride.discrete.G1, gc=ride.coupling, transfer=self._transfer,
+                        geometry=model.G, sub_phi=sub.Phi, sub_gu=sub.Gu, sub_g0=sub.G0,
+                        sub_g1=sub.G1, sub_gc=ride.coupling if linear else ride._sub_coupling,
+                        sub_wheel=np.zeros((fk.N_RIDE, 4)) if linear else ride._sub_wheel,
+                        fractions=[0.0, 1.0] if linear else ride._sub_fractions)
+        contact = np.zeros(9) if linear else ride._contact
+        stop_k = np.zeros(2) if linear else ride._stop_k
+        return fk.pack_constants(self.dt, model.params.wheelbase, not linear,
+                                 model.options.tyre_contact == 'unilateral', model.params.k_t,
+                                 self.bounds, model.static_wheel_loads(), contact, stop_k,
+                                 matrices)
 
     def _road_at(self, distance, speed):
         heights, slopes = self.road.corner_inputs(distance, self.model.params.wheelbase)
@@ -564,6 +632,16 @@ class FullPlant(HandlingPlant):
         return snap
 
     def _advance(self, applied):
+        if self.compiled:
+            dynamics = self.handling._dynamics
+            try:
+                self._code = fk.full_step(self._s, applied['suspension'], applied['torque'],
+                                          self.steer, self.mu, self._rc, dynamics._c,
+                                          dynamics._w, self._road, self._n)
+            except (ValueError, OverflowError) as e:   # as HandlingDynamics.step
+                raise DivergenceError(f'the handling state became non-finite ({e})') from None
+            self.distance = float(self._s[fk.S_DISTANCE])
+            return
         a_x, a_y = self.handling.accelerations(self.h, self.steer, self.tyre_load, self.mu)
         coupling = self._transfer @ np.array([a_x, a_y])
         self.body_moment = coupling[:2]
@@ -573,14 +651,20 @@ class FullPlant(HandlingPlant):
         self.x = self.ride.step(self.x, applied['suspension'], w0, self.road_height, s0,
                                 self.distance, coupling)
         self.tyre_load = self._normal_loads()
-        self._sense()
 
     def _ride_state(self):
         return self.x
 
-    def _check(self, t):
-        self.ride.check(self.x, self.bounds[:2], t)
-        super()._check(t)
+    def _check(self):
+        code = self.ride.check(self.x, self.bounds)
+        return code if code != fk.OK else super()._check()
+
+    def _verify(self):
+        if not self.compiled:
+            return super()._verify()
+        if self._code != fk.OK:
+            raise divergence(self._code, self.bounds, self.k, self.dt)
+        self.spun_out, self.reversed = bool(self._n[fk.N_SPUN]), bool(self._n[fk.N_REVERSED])
 
 
 def load_transfer_moments(ride, coupling, handling, slip, traj):

@@ -1,0 +1,214 @@
+"""One step of the full car, compiled: what ``plant.FullPlant`` does between taking the applied
+actuator values and asking the driver and the road for the next instant, and the checks after.
+
+In Python the step is some twenty calls, each with its own small arrays (about 80 µs); here it is
+one call of a few microseconds. The plant's state lives in one float array ``s`` (layout below),
+of which the plant's ``x``, ``h``, ``wheel_angle``, ``road_height``, ``road_rate``,
+``tyre_load`` and ``body_moment`` are views, and its counters in one int array.
+
+The kernel repeats the reference (``FullPlant._advance`` with ``RideDynamics.step`` and
+``HandlingDynamics.step``, then ``_Plant._verify``) operation for operation, in the same order,
+through the same compiled pieces (:mod:`.handling_kernel`, :mod:`.kernels`) and products
+through np.dot (the BLAS numpy's ``@`` calls), so the numbers are the same to the bit (tested
+over whole runs). A diverged state is a return code; the plant raises the error with its text.
+"""
+import math
+
+import numpy as np
+
+from . import handling_kernel as hk
+from .jit import jit
+from .kernels import (clear_of_contact, contact_forces_into, contact_substeps,
+                      corner_inputs_at, maximum)
+from .ride import N_DOF
+
+# --- the state array ``s`` ------------------------------------------------------------------
+N_RIDE, N_HANDLING = 2 * N_DOF, 10
+S_X = 0                                #: ride state (14)
+S_H = S_X + N_RIDE                     #: handling state (10)
+S_ANGLE = S_H + N_HANDLING             #: wheel angles (4), rad
+S_DISTANCE = S_ANGLE + 4               #: distance travelled by the front axle, m
+S_ROAD = S_DISTANCE + 1                #: road height per corner (4), m
+S_RATE = S_ROAD + 4                    #: road height rate per corner (4), m/s
+S_LOAD = S_RATE + 4                    #: tyre normal load per corner (4), N
+S_MOMENT = S_LOAD + 4                  #: load-transfer roll and pitch moments (2), N·m
+N_S = S_MOMENT + 2
+
+# --- the counters ``n`` (int64) ---------------------------------------------------------------
+N_LIFTOFFS, N_AIRBORNE, N_OFF = 0, 4, 8     #: per wheel: lift-offs, steps off, off now (0/1)
+N_SPUN, N_REVERSED = 12, 13                 #: 1 once the car spun out / moved backwards
+N_COUNTS = 14
+
+# --- the constants ``rc`` ---------------------------------------------------------------------
+# scalars first, then the matrices, row-major, at the offsets below
+C_DT, C_WHEELBASE, C_NONLINEAR, C_UNILATERAL, C_K_T = range(5)
+C_LIMIT_D, C_LIMIT_A, C_LIMIT_SPEED, C_LIMIT_WHEEL = range(5, 9)
+C_STATIC = 9                                       # static wheel loads (4)
+C_CONTACT = C_STATIC + 4                           # kernels' contact array (9)
+C_STOP_K = C_CONTACT + 9                           # stop rates k1, k3
+_MATRICES = (('phi', N_RIDE, N_RIDE), ('gu', N_RIDE, 4), ('g0', N_RIDE, 4), ('g1', N_RIDE, 4),
+             ('gc', N_RIDE, 6), ('transfer', 6, 2), ('geometry', 3, 4),
+             ('sub_phi', N_RIDE, N_RIDE), ('sub_gu', N_RIDE, 4), ('sub_g0', N_RIDE, 4),
+             ('sub_g1', N_RIDE, 4), ('sub_gc', N_RIDE, 6), ('sub_wheel', N_RIDE, 4))
+_OFFSETS = {}
+_at = C_STOP_K + 2
+for _name, _rows, _cols in _MATRICES:
+    _OFFSETS[_name] = _at
+    _at += _rows * _cols
+(O_PHI, O_GU, O_G0, O_G1, O_GC, O_TRANSFER, O_GEOMETRY, O_SUB_PHI, O_SUB_GU, O_SUB_G0, O_SUB_G1,
+ O_SUB_GC, O_SUB_WHEEL) = (_OFFSETS[name] for name, _, _ in _MATRICES)
+C_FRACTIONS = _at                                  # the contact sub-steps' fractions (n + 1)
+
+#: return codes of :func:`full_step`
+OK, NON_FINITE, HEAVE_EXCEEDED, ANGLE_EXCEEDED, SPEED_EXCEEDED, WHEEL_EXCEEDED = range(6)
+
+
+def pack_constants(dt, wheelbase, nonlinear, unilateral, k_t, bounds, static_loads, contact,
+                   stop_k, matrices):
+    """The constants array ``rc``: ``matrices`` maps each name of the layout to its matrix
+    (``fractions`` to the contact sub-steps' fractions); a linear car passes zeros for the
+    sub-step matrices and ``fractions`` [0, 1]."""
+    rc = np.zeros(C_FRACTIONS + len(matrices['fractions']))
+    rc[C_DT], rc[C_WHEELBASE], rc[C_NONLINEAR], rc[C_UNILATERAL] = dt, wheelbase, nonlinear, unilateral
+    rc[C_K_T] = k_t
+    rc[C_LIMIT_D:C_LIMIT_WHEEL + 1] = bounds
+    rc[C_STATIC:C_STATIC + 4] = static_loads
+    rc[C_CONTACT:C_CONTACT + 9] = contact
+    rc[C_STOP_K:C_STOP_K + 2] = stop_k
+    for name, rows, cols in _MATRICES:
+        m = np.asarray(matrices[name], dtype=float)
+        if m.shape != (rows, cols):
+            raise ValueError(f'{name} must be {rows}×{cols}, not {m.shape}')
+        rc[_OFFSETS[name]:_OFFSETS[name] + rows * cols] = m.ravel()
+    rc[C_FRACTIONS:] = matrices['fractions']
+    return rc
+
+
+def pack_road(road):
+    """The road's two tracks as one array: [n_left, n_right, s_left, h_left, slopes_left,
+    s_right, h_right, slopes_right] (``kernels.corner_inputs_at``'s arguments)."""
+    (xs_l, xs_r), (hs_l, hs_r), (sl_l, sl_r) = road.s, road.h, road._slopes
+    return np.concatenate([[len(xs_l), len(xs_r)], xs_l, hs_l, sl_l, xs_r, hs_r, sl_r]).astype(float)
+
+
+@jit
+def _matrix(rc, offset, rows, cols):
+    return rc[offset:offset + rows * cols].reshape((rows, cols))
+
+
+@jit
+def _tracks(road):
+    """The six arrays :func:`pack_road` packed: (s, h, slopes) of the left, then the right track."""
+    n_l, n_r = int(road[0]), int(road[1])
+    a, b = 2, 2 + 3 * n_l - 1
+    return (road[a:a + n_l], road[a + n_l:a + 2 * n_l], road[a + 2 * n_l:b],
+            road[b:b + n_r], road[b + n_r:b + 2 * n_r], road[b + 2 * n_r:b + 3 * n_r - 1])
+
+
+@jit
+def _in_contact(x, z_r, geometry, contact, stop_k):
+    """RideDynamics._in_contact: a contact force acts at ``x`` over ``z_r``."""
+    if clear_of_contact(x, z_r, geometry, contact):
+        return False
+    stops, lift = np.empty(4), np.empty(4)
+    contact_forces_into(x, z_r, geometry, contact, stop_k, stops, lift)
+    for c in range(4):
+        if stops[c] != 0.0 or lift[c] != 0.0:
+            return True
+    return False
+
+
+@jit
+def _ride_step(x, u, w0, w1, s0, s1, coupling, rc, road):
+    """RideDynamics.step (coupled): the exact linear step, or the contact sub-steps."""
+    linear = (np.dot(_matrix(rc, O_PHI, N_RIDE, N_RIDE), x) + np.dot(_matrix(rc, O_GU, N_RIDE, 4), u)
+              + np.dot(_matrix(rc, O_G0, N_RIDE, 4), w0) + np.dot(_matrix(rc, O_G1, N_RIDE, 4), w1))
+    linear = linear + np.dot(_matrix(rc, O_GC, N_RIDE, 6), coupling)
+    if rc[C_NONLINEAR] == 0.0:
+        return linear
+    geometry = _matrix(rc, O_GEOMETRY, 3, 4)
+    contact, stop_k = rc[C_CONTACT:C_CONTACT + 9], rc[C_STOP_K:C_STOP_K + 2]
+    if not (_in_contact(x, w0, geometry, contact, stop_k)
+            or _in_contact(linear, w1, geometry, contact, stop_k)):
+        return linear
+    xs_l, hs_l, sl_l, xs_r, hs_r, sl_r = _tracks(road)
+    return contact_substeps(
+        x, u, coupling, s0, s1, rc[C_FRACTIONS:], rc[C_WHEELBASE],
+        _matrix(rc, O_SUB_PHI, N_RIDE, N_RIDE), _matrix(rc, O_SUB_GU, N_RIDE, 4),
+        _matrix(rc, O_SUB_G0, N_RIDE, 4), _matrix(rc, O_SUB_G1, N_RIDE, 4),
+        _matrix(rc, O_SUB_GC, N_RIDE, 6), _matrix(rc, O_SUB_WHEEL, N_RIDE, 4), geometry, contact,
+        stop_k, xs_l, hs_l, sl_l, xs_r, hs_r, sl_r)
+
+
+@jit
+def full_step(s, u, torque, steer, mu, rc, hc, hw, road, n):
+    """Advance the full car's state ``s`` one step with suspension forces ``u`` and wheel torques
+    ``torque`` applied, the steering angle ``steer`` and the friction ``mu`` held; update the
+    counters ``n``; return :data:`OK` or the first check that failed."""
+    dt, wheelbase = rc[C_DT], rc[C_WHEELBASE]
+    x0, h0 = s[S_X:S_X + N_RIDE].copy(), s[S_H:S_H + N_HANDLING].copy()
+    fz = s[S_LOAD:S_LOAD + 4]
+    a_x, a_y = hk._accelerations(h0, steer, fz, mu, hc, hw)
+    acc = np.empty(2)
+    acc[0], acc[1] = a_x, a_y
+    coupling = np.dot(_matrix(rc, O_TRANSFER, 6, 2), acc)
+    s[S_MOMENT], s[S_MOMENT + 1] = coupling[0], coupling[1]
+    s0, w0 = s[S_DISTANCE], s[S_ROAD:S_ROAD + 4].copy()
+    # the handling part, the distance and the wheel angles (HandlingPlant._advance_handling)
+    h = np.empty(N_HANDLING)
+    hk._step(h0, steer, torque, fz, mu, hc, hw, h)
+    s[S_H:S_H + N_HANDLING] = h
+    distance = s0 + 0.5 * dt * (np.hypot(h0[0], h0[1]) + np.hypot(h[0], h[1]))
+    s[S_DISTANCE] = distance
+    for i in range(4):
+        turned = s[S_ANGLE + i] + 0.5 * dt * (h0[3 + i] + h[3 + i])
+        s[S_ANGLE + i] = np.pi - np.mod(np.pi - turned, 2.0 * np.pi)
+    heights, slopes = np.empty(4), np.empty(4)
+    xs_l, hs_l, sl_l, xs_r, hs_r, sl_r = _tracks(road)
+    corner_inputs_at(distance, wheelbase, xs_l, hs_l, sl_l, xs_r, hs_r, sl_r, heights, slopes)
+    vx = h[0]
+    for c in range(4):
+        s[S_ROAD + c], s[S_RATE + c] = heights[c], slopes[c] * vx
+    x = _ride_step(x0, u, w0, heights, s0, distance, coupling, rc, road)
+    s[S_X:S_X + N_RIDE] = x
+    for c in range(4):      # ride.RideModel.tyre_loads
+        load = rc[C_STATIC + c] + rc[C_K_T] * (heights[c] - x[3 + c])
+        s[S_LOAD + c] = maximum(load, 0.0) if rc[C_UNILATERAL] != 0.0 else load
+    return _verify(s, rc, n)
+
+
+@jit
+def _verify(s, rc, n):
+    """_Plant's checks after a step: finite states, the ride and handling bounds, the spin-out
+    and reversing flags, the lift-off counters."""
+    x, h = s[S_X:S_X + N_RIDE], s[S_H:S_H + N_HANDLING]
+    if not (math.isfinite(np.dot(x, x)) and math.isfinite(np.dot(h, h))):
+        return NON_FINITE
+    limit_d, limit_a = rc[C_LIMIT_D], rc[C_LIMIT_A]
+    scaled = 0.0
+    for i in range(N_DOF):
+        r = abs(x[i]) / (limit_a if i in (1, 2) else limit_d)
+        scaled = maximum(scaled, r) if i else r
+    if not scaled <= 1.0:
+        if abs(x[0]) > limit_d:
+            return HEAVE_EXCEEDED
+        for c in range(3, 7):
+            if abs(x[c]) > limit_d:
+                return HEAVE_EXCEEDED
+        return ANGLE_EXCEEDED
+    if abs(h[0]) > rc[C_LIMIT_SPEED] or abs(h[1]) > rc[C_LIMIT_SPEED]:
+        return SPEED_EXCEEDED
+    for i in range(3, 7):
+        if abs(h[i]) > rc[C_LIMIT_WHEEL]:
+            return WHEEL_EXCEEDED
+    if abs(np.arctan2(h[1], h[0])) > 0.5 * np.pi:
+        n[N_SPUN] = 1
+    if h[0] < 0.0:
+        n[N_REVERSED] = 1
+    for c in range(4):
+        off = 1 if s[S_LOAD + c] <= 0.0 else 0
+        if off and not n[N_OFF + c]:
+            n[N_LIFTOFFS + c] += 1
+        n[N_AIRBORNE + c] += off
+        n[N_OFF + c] = off
+    return OK
