@@ -95,7 +95,10 @@ def test_lockstep_plant_over_topics_matches_offline_and_survives_bad_commands(tm
     assert [int(values[f'liftoffs_{c}']) for c in mu.CORNER_NAMES] == offline_plant.liftoffs.tolist()
     assert final.level == mu.LEVEL_WARN and 'linear tyre' in final.message
     odom_stamps = sorted({mu.time_to_ns(m.header.stamp) for m in ctl.odom})
-    assert odom_stamps[:3] == [0, 10_000_000, 20_000_000]               # display_rate 100 Hz
+    # display_rate 100 Hz: every 10th state (the first, at t = 0, may go out before the plant
+    # has discovered this subscriber: display topics are not part of the start handshake)
+    assert odom_stamps[0] <= 20_000_000 and len(odom_stamps) >= 38
+    assert set(np.diff(odom_stamps)) == {10_000_000}
 
 
 def test_realtime_plant_holds_commands_and_goes_passive_on_timeout(tmp_path):

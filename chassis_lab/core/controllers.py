@@ -11,6 +11,7 @@ import numpy as np
 
 from . import dyc, fdd
 from .reference import REFERENCE_PARAMS
+from .run_kernel import LAW_FEEDBACK, ZERO_LAW
 from .params import Param, ParameterError, validate
 from .ride import N_DOF, ride_model
 from .statefbk import LQR_PARAMS, design_ride_lqr
@@ -56,6 +57,10 @@ class Passive:
         """Force command for one snapshot."""
         return np.zeros(4)
 
+    def kernel_form(self):
+        """The law for the compiled run (``run_kernel``): zero."""
+        return ZERO_LAW
+
 
 class StateFeedback:
     """u = −K x on the full ride state (ideal full-state feedback, as in the thesis)."""
@@ -97,6 +102,13 @@ class Limited:
         clipped = np.clip(u, -self.force_limit, self.force_limit)
         self.saturated += int(np.count_nonzero(clipped != u))
         return clipped
+
+    def kernel_form(self):
+        """The law for the compiled run (``run_kernel``): the state feedback with its hold and
+        limit (u = (−K) x, as ``StateFeedback`` computes it), or None for another inner law."""
+        if not isinstance(self.law, StateFeedback):
+            return None
+        return (LAW_FEEDBACK, float(self.force_limit), self.hold_ns, np.ascontiguousarray(-self.law.K, dtype=float))
 
 
 def build_suspension_law(values, vehicle):

@@ -41,6 +41,8 @@ def _out(value):
 class NoSteer:
     """δ = 0 throughout: straight running."""
 
+    open_loop = True    #: the angle depends on t alone (known in advance)
+
     def steer(self, t, X, Y, psi, v):
         return _out(np.zeros_like(np.asarray(t, dtype=float)))
 
@@ -48,6 +50,8 @@ class NoSteer:
 @dataclass(frozen=True)
 class StepSteer:
     """0 until ``t0``, then a linear ramp over ``ramp`` (0: a jump) to ``amplitude``, held."""
+
+    open_loop = True    #: the angle depends on t alone (known in advance)
 
     t0: float = 0.5          #: start of the ramp, s
     amplitude: float = 0.08  #: held steering angle δ_max, rad (negative: to the right)
@@ -77,6 +81,8 @@ class SineSteer:
     steer car at 25 m/s these defaults turn the heading by up to 2 v A T/(2π l) ≈ 1 rad.
     """
 
+    open_loop = True    #: the angle depends on t alone (known in advance)
+
     t0: float = 0.5          #: start, s
     amplitude: float = 0.08  #: peak δ, rad (negative: first to the right)
     period: float = 4.0      #: T, s
@@ -94,6 +100,8 @@ class SineWithDwell:
 
     The first half-wave has the sign of ``amplitude``; the test runs both signs.
     """
+
+    open_loop = True    #: the angle depends on t alone (known in advance)
 
     t0: float = 0.5          #: start, s
     amplitude: float = 0.08  #: peak δ, rad
@@ -198,6 +206,25 @@ class Path:
         if X.ndim == 0:
             return float(s_out[0]), float(e_out[0])
         return s_out.reshape(X.shape), e_out.reshape(X.shape)
+
+    @cached_property
+    def kernel_arrays(self):
+        """The path for ``kernels.pursuit``: (grid, cells, points, segments, lengths, unit
+        vectors, arc lengths, loop code), the grid cells of :data:`GRID_CELL` as arrays."""
+        keys = np.array(list(self._cells))
+        lo, hi = keys.min(axis=0), keys.max(axis=0)
+        nx, ny = hi - lo + 1
+        counts = np.zeros(nx * ny, dtype=np.int64)
+        for (cx, cy), ks in self._cells.items():
+            counts[(cx - lo[0]) * ny + cy - lo[1]] = len(ks)
+        starts = np.concatenate([[0], np.cumsum(counts)])
+        cells = np.zeros(starts[-1], dtype=np.int64)
+        for (cx, cy), ks in self._cells.items():
+            a = starts[(cx - lo[0]) * ny + cy - lo[1]]
+            cells[a:a + len(ks)] = ks
+        grid = np.concatenate([[lo[0], lo[1], nx, ny], starts]).astype(np.int64)
+        return (grid, cells, self.points, self._seg, self._len, self._unit, self.s,
+                self._loop_code)
 
     @property
     def _loop_code(self):
@@ -305,7 +332,8 @@ class PurePursuit:
     @cached_property
     def _kernel_params(self):
         p = self.params
-        return np.array([p.lookahead, p.lookahead_gain, p.wheelbase, p.steer_limit, GRID_CELL])
+        return np.array([p.rear_axle, p.lookahead, p.lookahead_gain, p.wheelbase, p.steer_limit,
+                         GRID_CELL])
 
     def lookahead(self, v):
         """Look-ahead distance along the path at speed v, m."""
@@ -319,16 +347,9 @@ class PurePursuit:
         return self.path.point_at(s + self.lookahead(v)), rear
 
     def steer(self, t, X, Y, psi, v):
-        if compiled():      # one compiled call when the rear axle is near the path (kernels)
-            path, p = self.path, self.params
-            rx, ry = X - p.rear_axle * math.cos(psi), Y - p.rear_axle * math.sin(psi)
-            near = path._cells.get(_cell((rx, ry), GRID_CELL))
-            if near is not None:
-                delta = kernels.pursuit_steer(float(rx), float(ry), float(psi), float(v), near,
-                                              path.points, path._seg, path._len, path._unit,
-                                              path.s, path._loop_code, self._kernel_params)
-                if delta == delta:
-                    return delta
+        if compiled():      # one compiled call (kernels.pursuit, the same numbers)
+            return kernels.pursuit(float(X), float(Y), float(psi), float(v),
+                                   *self.path.kernel_arrays, self._kernel_params)
         goal, rear = self.goal(X, Y, psi, v)
         dx, dy = goal - rear
         distance = math.hypot(dx, dy)

@@ -28,6 +28,7 @@ import numpy as np
 from . import handling as hm
 from .params import Param
 from .ride import GRAVITY
+from .run_kernel import ZERO_LAW
 
 YAW_NODE = 'yaw_smc_node'
 YAW_LAWS = ('none', 'smc', 'rsmc')
@@ -41,6 +42,10 @@ class NoTorque:
     def command(self, snapshot, faults=None):
         """Torque command for one snapshot."""
         return np.zeros(4)
+
+    def kernel_form(self):
+        """The law for the compiled run (``run_kernel``): zero."""
+        return ZERO_LAW
 
 
 @dataclass(frozen=True)

@@ -94,6 +94,13 @@ def parse_faults(text, owner='plant_node'):
     return faults
 
 
+#: the compiled run's fault table (``Actuators.kernel_arrays``): per fault the actuator's index,
+#: 1 for stuck (else 0) and the factor
+F_INDEX, F_STUCK, F_FACTOR = range(3)
+#: the compiled run's actuator counters: commands clipped, commands that arrived at the limit
+A_SATURATED, A_AT_LIMIT = range(2)
+
+
 class Actuators:
     """The four actuators of one command kind: a command is clipped at the limit, then each
     actuator's fault (if any, from its start) decides what it delivers.
@@ -132,3 +139,24 @@ class Actuators:
                         clipped[f.index] *= f.factor
         self.applied = clipped
         return clipped
+
+    def kernel_arrays(self):
+        """(limit, fault table, fault starts ns, stuck values and flags (2×4), applied values,
+        counters) for ``run_kernel.run_steps``, which updates the last three in place; give them
+        back to :meth:`from_kernel` after it."""
+        table = np.zeros((len(self.faults), 3))
+        starts = np.zeros(len(self.faults), dtype=np.int64)
+        for row, f in enumerate(self.faults):
+            table[row] = f.index, f.kind == 'stuck', f.factor
+            starts[row] = f.start_ns
+        stuck = np.zeros((2, 4))
+        for index, value in self._stuck.items():
+            stuck[:, index] = value, 1.0
+        counts = np.array([self.saturated, self.at_limit], dtype=np.int64)
+        return self.limit, table, starts, stuck, np.array(self.applied, dtype=float), counts
+
+    def from_kernel(self, stuck, applied, counts):
+        """Take back the state :meth:`kernel_arrays` gave out."""
+        self._stuck = {i: float(stuck[0, i]) for i in range(4) if stuck[1, i]}
+        self.applied = applied.copy()
+        self.saturated, self.at_limit = int(counts[A_SATURATED]), int(counts[A_AT_LIMIT])

@@ -10,8 +10,8 @@ random inputs), or, for the contact test, only answers where the answer cannot d
 rounding and leaves the rest to the reference.
 
 - :func:`project_point`, :func:`point_at`: ``drivers.Path._project`` and ``Path.point_at`` for
-  one point (``loop_from`` passed as −1 for an open path); :func:`pursuit_steer`:
-  ``drivers.PurePursuit.steer`` from the rear axle's position on;
+  one point (``loop_from`` passed as −1 for an open path); :func:`pursuit`:
+  ``drivers.PurePursuit.steer``;
 - :func:`py_hypot`: CPython's ``math.hypot`` (the reference's, where libm's may differ);
 - :func:`corner_inputs_at`: ``road.Road.corner_inputs`` at one distance;
 - :func:`clear_of_contact`: True when no contact force of ``ride.RideModel.contact_forces``
@@ -58,6 +58,105 @@ def project_point(px, py, index, points, seg, length, unit, s, loop_from):
         tx, ty = tx + unit[prev, 0], ty + unit[prev, 1]
     side = np.sign(tx * dy - ty * dx)
     return s[i] + ti * length[i], side * math.hypot(dx, dy)
+
+
+@jit
+def py_hypot(x, y):
+    """CPython 3.10/3.11 ``math.hypot(x, y)`` (Modules/mathmodule.c, vector_norm): lossless
+    scaling, Veltkamp–Dekker squaring, compensated sums and one differential correction, so that
+    it is the same number as the reference's ``math.hypot`` (libm's hypot is not always)."""
+    ax, ay = abs(x), abs(y)
+    mx = 0.0
+    if ax > mx:
+        mx = ax
+    if ay > mx:
+        mx = ay
+    if math.isinf(mx):
+        return mx
+    if ax != ax or ay != ay:
+        return math.nan
+    if mx == 0.0:
+        return mx
+    _, max_e = math.frexp(mx)
+    csum, frac1, frac2, frac3 = 1.0, 0.0, 0.0, 0.0
+    if max_e >= -1023:
+        scale = math.ldexp(1.0, -max_e)
+        for k in range(2):
+            v = (ax if k == 0 else ay) * scale
+            t = v * 134217729.0
+            hi = t - (t - v)
+            lo = v - hi
+            v = hi * hi
+            old = csum
+            csum += v
+            frac1 += (old - csum) + v
+            v = 2.0 * hi * lo
+            old = csum
+            csum += v
+            frac2 += (old - csum) + v
+            frac3 += lo * lo
+        h = math.sqrt(csum - 1.0 + (frac1 + frac2 + frac3))
+        t = h * 134217729.0
+        hi = t - (t - h)
+        lo = h - hi
+        v = -hi * hi
+        old = csum
+        csum += v
+        frac1 += (old - csum) + v
+        v = -2.0 * hi * lo
+        old = csum
+        csum += v
+        frac2 += (old - csum) + v
+        v = -lo * lo
+        old = csum
+        csum += v
+        frac3 += (old - csum) + v
+        v = csum - 1.0 + (frac1 + frac2 + frac3)
+        h += v / (2.0 * h)
+        return h / scale
+    for k in range(2):               # subnormal max: divide by it instead of scaling
+        v = (ax if k == 0 else ay) / mx
+        v = v * v
+        old = csum
+        csum += v
+        frac1 += (old - csum) + v
+    return mx * math.sqrt(csum - 1.0 + frac1)
+
+
+@jit
+def pursuit(X, Y, psi, v, grid, cells, points, seg, length, unit, s, loop_from, params):
+    """``drivers.PurePursuit.steer`` at the pose (X, Y, psi) and speed ``v``: the rear axle's
+    nearest path point among the segments of its grid cell (``grid``: cell origin, cells in x
+    and y, then where each cell's list starts in ``cells``), or on the whole path where that is
+    not within a cell's size. ``params``: rear axle distance m, look-ahead L0 m, gain s, wheelbase
+    m, steering limit rad, cell size m."""
+    rear_axle, size = params[0], params[5]
+    rx, ry = X - rear_axle * math.cos(psi), Y - rear_axle * math.sin(psi)
+    cx, cy = int(math.floor(rx / size)) - grid[0], int(math.floor(ry / size)) - grid[1]
+    if 0 <= cx < grid[2] and 0 <= cy < grid[3]:
+        first = 4 + cx * grid[3] + cy
+        a, b = grid[first], grid[first + 1]
+        if b > a:
+            station, offset = project_point(rx, ry, cells[a:b], points, seg, length, unit, s,
+                                            loop_from)
+            if abs(offset) < size:
+                return _pursue(station, rx, ry, psi, v, points, unit, s, loop_from, params)
+    station, _ = project_point(rx, ry, np.arange(len(length)), points, seg, length, unit, s,
+                               loop_from)
+    return _pursue(station, rx, ry, psi, v, points, unit, s, loop_from, params)
+
+
+@jit
+def _pursue(station, rx, ry, psi, v, points, unit, s, loop_from, params):
+    """The steering angle towards the goal point a look-ahead beyond ``station``."""
+    gx, gy = point_at(station + (params[1] + params[2] * abs(v)), points, unit, s, loop_from)
+    dx, dy = gx - rx, gy - ry
+    distance = py_hypot(dx, dy)
+    if distance < 1e-9:
+        return 0.0
+    alpha = math.atan2(dy, dx) - psi
+    delta = math.atan(2.0 * params[3] * math.sin(alpha) / distance)
+    return min(max(delta, -params[4]), params[4])
 
 
 @jit

@@ -48,6 +48,7 @@ import numpy as np
 from . import plant_kernel as fk
 from . import handling as hm
 from . import kernels
+from . import run_kernel as rk
 from .handling_kernel import handling_dynamics
 from .jit import enabled as compiled
 from .linsys import discretize
@@ -142,6 +143,27 @@ class SnapshotLog(Sequence):
         for name, column in self._columns.items():
             column[k] = getattr(snap, name)
         self._n += 1
+
+    def columns_to_fill(self, rows):
+        """The log's columns, writable, with room for ``rows`` rows in all, in
+        :data:`_SNAPSHOT_FIELDS` order (an empty array for a field the run does not have); the
+        rows after the last one appended are the caller's to write, and :meth:`filled` to count.
+        Needs one snapshot appended first (it fixes the fields and their shapes)."""
+        if self._columns is None:
+            raise RuntimeError('append the first snapshot before filling the log in bulk')
+        if rows > self._capacity:
+            self._capacity = rows
+            for name, column in self._columns.items():
+                grown = np.empty((rows,) + column.shape[1:], dtype=column.dtype)
+                grown[:self._n] = column[:self._n]
+                self._columns[name] = grown
+        return tuple(self._columns.get(name, np.empty((0, 0))) for name in _SNAPSHOT_FIELDS)
+
+    def filled(self, n):
+        """Count the first ``n`` rows as logged (after writing them into :meth:`columns_to_fill`)."""
+        if not self._n <= n <= self._capacity:
+            raise ValueError(f'cannot count {n} rows filled in a log of {self._n} of {self._capacity}')
+        self._n = n
 
     def __len__(self):
         return self._n
@@ -372,6 +394,58 @@ class _Plant:
     def _sense(self):
         """What the plant reads from outside at the new instant (a driver, the road's friction)."""
 
+    def _kernel_model(self):
+        """The plant's part of ``run_kernel.run_steps``' arguments, or None: no compiled run."""
+        return None
+
+    def run_compiled(self, laws, snapshots, progress=None):
+        """Run on from the current step to the end in ``run_kernel`` (the same numbers as
+        stepping), logging each new snapshot into ``snapshots`` (which holds the current one),
+        when the plant and each law of ``laws`` ({kind: law}) have a compiled form. Returns
+        False, having done nothing, when one has not. ``progress`` as in ``simulate.run``."""
+        forms = {kind: rk.ZERO_LAW if laws.get(kind) is None
+                 else getattr(laws[kind], 'kernel_form', lambda: None)()
+                 for kind in self.command_kinds}
+        if any(form is None for form in forms.values()) or not compiled():
+            return False
+        if forms.get('torque', rk.ZERO_LAW)[0] != rk.LAW_ZERO:
+            return False
+        model = self._kernel_model()
+        if model is None:
+            return False
+        code, limit, hold_ns, gain = forms.get('suspension', rk.ZERO_LAW)
+        law = np.array([[code, limit, hold_ns]], dtype=float)
+        gain = np.zeros((4, fk.N_RIDE)) if gain is None else gain
+        law_counts = np.zeros(1, dtype=np.int64)
+        kinds = ('suspension', 'torque')
+        arrays = {kind: (self.actuators[kind].kernel_arrays() if kind in self.actuators else
+                         (1.0, np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros((2, 4)),
+                          np.zeros(4), np.zeros(2, dtype=np.int64))) for kind in kinds}
+        actuators = sum((arrays[kind] for kind in kinds), ())
+        log = snapshots.columns_to_fill(self.steps + 1)
+        k, reached = self.k, fk.OK
+        try:
+            while k < self.steps and reached == fk.OK:
+                k_end = min(self.steps, (k // 1000 + 1) * 1000)
+                k, reached = rk.run_steps(k, k_end, law, gain, law_counts, actuators, log, *model)
+                if reached == fk.OK:
+                    snapshots.filled(k + 1)
+                    if progress is not None and k % 1000 == 0:
+                        progress(k, self.steps)
+        except (ValueError, OverflowError) as e:    # as HandlingDynamics.step
+            raise DivergenceError(f'the handling state became non-finite ({e})') from None
+        finally:
+            self.k = k
+            self._from_kernel(model, log, k if reached == fk.OK else k - 1)
+            for kind in kinds:
+                if kind in self.actuators:
+                    self.actuators[kind].from_kernel(*arrays[kind][3:])
+            if code == rk.LAW_FEEDBACK:
+                laws['suspension'].saturated += int(law_counts[0])
+        if reached != fk.OK:
+            raise divergence(reached, self.bounds, k, self.dt)
+        return True
+
     def _ride_state(self):
         return None
 
@@ -462,6 +536,30 @@ class RidePlant(_Plant):
 
     def _check(self):
         return self.ride.check(self.x, self.bounds)
+
+    def _kernel_model(self):
+        """The plant's part of ``run_kernel.run_steps``' arguments (its state copied in)."""
+        k = self.k
+        s, n = np.zeros(fk.N_S), np.zeros(fk.N_COUNTS, dtype=np.int64)
+        s[fk.S_X:fk.S_X + fk.N_RIDE], s[fk.S_LOAD:fk.S_LOAD + 4] = self.x, self.tyre_load
+        s[fk.S_ROAD:fk.S_ROAD + 4], s[fk.S_DISTANCE] = self._road_height[k], self._distance[k]
+        n[fk.N_LIFTOFFS:fk.N_LIFTOFFS + 4] = self.liftoffs
+        n[fk.N_AIRBORNE:fk.N_AIRBORNE + 4] = self.airborne_steps
+        n[fk.N_OFF:fk.N_OFF + 4] = self._off_ground
+        if not hasattr(self, '_rc'):
+            self._rc, self._road = _kernel_constants(self.ride, self.dt, self.bounds), fk.pack_road(self.road)
+        fixed_mu = np.full(4, np.nan) if self._mu is None else self._mu
+        return (0, s, n, self._rc, np.zeros(1), np.zeros((1, 1)), self._road,
+                np.array([self.dt_ns, self.speed]), np.zeros(2), rk.DRIVER_PROFILE, np.zeros(0),
+                _no_path(), np.zeros(6), rk.friction_array(self.friction, self.model.params.wheelbase),
+                (self._distance, self._road_height, self._road_rate, fixed_mu))
+
+    def _from_kernel(self, model, log, row):
+        s, n = model[1], model[2]
+        self.x, self.tyre_load = s[fk.S_X:fk.S_X + fk.N_RIDE].copy(), s[fk.S_LOAD:fk.S_LOAD + 4].copy()
+        self.liftoffs = n[fk.N_LIFTOFFS:fk.N_LIFTOFFS + 4].copy()
+        self.airborne_steps = n[fk.N_AIRBORNE:fk.N_AIRBORNE + 4].copy()
+        self._off_ground = n[fk.N_OFF:fk.N_OFF + 4].astype(bool)
 
 
 class HandlingPlant(_Plant):
@@ -595,24 +693,8 @@ class FullPlant(HandlingPlant):
         self.liftoffs, self.airborne_steps = n[fk.N_LIFTOFFS:][:4], n[fk.N_AIRBORNE:][:4]
         self._s, self._n = s, n
         if not hasattr(self, '_rc'):
-            self._rc, self._road = self._kernel_constants(), fk.pack_road(self.road)
-
-    def _kernel_constants(self):
-        ride, model = self.ride, self.model
-        linear = not model.options.nonlinear
-        sub = ride.discrete if linear else ride._sub
-        matrices = dict(phi=ride.discrete.Phi, gu=ride.discrete.Gu, g0=ride.discrete.G0,
-                        g1=ride.discrete.G1, gc=ride.coupling, transfer=self._transfer,
-                        geometry=model.G, sub_phi=sub.Phi, sub_gu=sub.Gu, sub_g0=sub.G0,
-                        sub_g1=sub.G1, sub_gc=ride.coupling if linear else ride._sub_coupling,
-                        sub_wheel=np.zeros((fk.N_RIDE, 4)) if linear else ride._sub_wheel,
-                        fractions=[0.0, 1.0] if linear else ride._sub_fractions)
-        contact = np.zeros(9) if linear else ride._contact
-        stop_k = np.zeros(2) if linear else ride._stop_k
-        return fk.pack_constants(self.dt, model.params.wheelbase, not linear,
-                                 model.options.tyre_contact == 'unilateral', model.params.k_t,
-                                 self.bounds, model.static_wheel_loads(), contact, stop_k,
-                                 matrices)
+            self._rc = _kernel_constants(self.ride, self.dt, self.bounds, self._transfer)
+            self._road = fk.pack_road(self.road)
 
     def _road_at(self, distance, speed):
         heights, slopes = self.road.corner_inputs(distance, self.model.params.wheelbase)
@@ -659,12 +741,69 @@ class FullPlant(HandlingPlant):
         code = self.ride.check(self.x, self.bounds)
         return code if code != fk.OK else super()._check()
 
+    def _kernel_model(self):
+        """The plant's part of ``run_kernel.run_steps``' arguments (views of its state), or None
+        for a driver with no compiled form."""
+        if not self.compiled:
+            return None
+        driver, steps = self.driver, self.steps + 1
+        if getattr(driver, 'open_loop', False):
+            profile = driver.steer(np.arange(steps) * self.dt, 0.0, 0.0, 0.0, 0.0)
+            code, profile = rk.DRIVER_PROFILE, np.array(np.broadcast_to(profile, (steps,)), dtype=float)
+            path, path_params = _no_path(), np.zeros(6)
+        elif hasattr(driver, 'path') and hasattr(driver.path, 'kernel_arrays'):
+            code, profile = rk.DRIVER_PURSUIT, np.zeros(0)
+            path, path_params = driver.path.kernel_arrays, driver._kernel_params
+        else:
+            return None
+        dynamics = self.handling._dynamics
+        return (1, self._s, self._n, self._rc, dynamics._c, dynamics._w, self._road,
+                np.array([self.dt_ns, 0.0]), np.array([self.brake_torque, self.brake_start_ns], dtype=float),
+                code, profile, path, path_params, rk.friction_array(self.friction, self.params.wheelbase),
+                (np.zeros(1), np.zeros((1, 4)), np.zeros((1, 4)), np.zeros(4)))
+
+    def _from_kernel(self, model, log, row):
+        self.distance = float(self._s[fk.S_DISTANCE])
+        self.steer, self.mu = float(log[_STEER][row]), log[_MU][row].copy()
+        self.spun_out, self.reversed = bool(self._n[fk.N_SPUN]), bool(self._n[fk.N_REVERSED])
+
     def _verify(self):
         if not self.compiled:
             return super()._verify()
         if self._code != fk.OK:
             raise divergence(self._code, self.bounds, self.k, self.dt)
         self.spun_out, self.reversed = bool(self._n[fk.N_SPUN]), bool(self._n[fk.N_REVERSED])
+
+
+_STEER, _MU = _SNAPSHOT_FIELDS.index('steer'), _SNAPSHOT_FIELDS.index('mu')
+
+
+def _no_path():
+    """A path for ``run_kernel.run_steps`` when the driver follows none (of the same types)."""
+    from .drivers import Path
+    return Path(np.array([[0.0, 0.0], [1.0, 0.0]])).kernel_arrays
+
+
+def _kernel_constants(ride, dt, bounds, transfer=None):
+    """``plant_kernel``'s constants of a :class:`RideDynamics` (and the full car's load-transfer
+    matrix; zeros for a ride car, whose step has no coupling inputs)."""
+    model = ride.model
+    linear = not model.options.nonlinear
+    sub = ride.discrete if linear else ride._sub
+    no_coupling = np.zeros((fk.N_RIDE, 6))
+    coupling = ride.coupling if ride.coupling is not None else no_coupling
+    matrices = dict(phi=ride.discrete.Phi, gu=ride.discrete.Gu, g0=ride.discrete.G0,
+                    g1=ride.discrete.G1, gc=coupling,
+                    transfer=np.zeros((6, 2)) if transfer is None else transfer,
+                    geometry=model.G, sub_phi=sub.Phi, sub_gu=sub.Gu, sub_g0=sub.G0, sub_g1=sub.G1,
+                    sub_gc=coupling if linear or ride._sub_coupling is None else ride._sub_coupling,
+                    sub_wheel=np.zeros((fk.N_RIDE, 4)) if linear else ride._sub_wheel,
+                    fractions=[0.0, 1.0] if linear else ride._sub_fractions)
+    contact = np.zeros(9) if linear else ride._contact
+    stop_k = np.zeros(2) if linear else ride._stop_k
+    return fk.pack_constants(dt, model.params.wheelbase, not linear,
+                             model.options.tyre_contact == 'unilateral', model.params.k_t, bounds,
+                             model.static_wheel_loads(), contact, stop_k, matrices)
 
 
 def load_transfer_moments(ride, coupling, handling, slip, traj):

@@ -120,10 +120,12 @@ def _in_contact(x, z_r, geometry, contact, stop_k):
 
 @jit
 def _ride_step(x, u, w0, w1, s0, s1, coupling, rc, road):
-    """RideDynamics.step (coupled): the exact linear step, or the contact sub-steps."""
+    """RideDynamics.step: the exact linear step (plus the coupling inputs, if there are any), or
+    the contact sub-steps."""
     linear = (np.dot(_matrix(rc, O_PHI, N_RIDE, N_RIDE), x) + np.dot(_matrix(rc, O_GU, N_RIDE, 4), u)
               + np.dot(_matrix(rc, O_G0, N_RIDE, 4), w0) + np.dot(_matrix(rc, O_G1, N_RIDE, 4), w1))
-    linear = linear + np.dot(_matrix(rc, O_GC, N_RIDE, 6), coupling)
+    if len(coupling) > 0:
+        linear = linear + np.dot(_matrix(rc, O_GC, N_RIDE, 6), coupling)
     if rc[C_NONLINEAR] == 0.0:
         return linear
     geometry = _matrix(rc, O_GEOMETRY, 3, 4)
@@ -138,6 +140,27 @@ def _ride_step(x, u, w0, w1, s0, s1, coupling, rc, road):
         _matrix(rc, O_SUB_G0, N_RIDE, 4), _matrix(rc, O_SUB_G1, N_RIDE, 4),
         _matrix(rc, O_SUB_GC, N_RIDE, 6), _matrix(rc, O_SUB_WHEEL, N_RIDE, 4), geometry, contact,
         stop_k, xs_l, hs_l, sl_l, xs_r, hs_r, sl_r)
+
+
+@jit
+def ride_step(s, u, w1, s0, s1, rc, road, n):
+    """Advance the ride car's state ``s`` (``RidePlant``: no handling part, the road ``w1`` and
+    the distance ``s1`` at the step's end given, those at its start in ``s`` and ``s0``) one step
+    with forces ``u``; as :func:`full_step` otherwise."""
+    w0 = s[S_ROAD:S_ROAD + 4].copy()
+    x = _ride_step(s[S_X:S_X + N_RIDE].copy(), u, w0, w1, s0, s1, np.empty(0), rc, road)
+    s[S_X:S_X + N_RIDE] = x
+    s[S_ROAD:S_ROAD + 4] = w1
+    s[S_DISTANCE] = s1
+    _tyre_loads(s, x, w1, rc)
+    return _verify(s, rc, n)
+
+
+@jit
+def _tyre_loads(s, x, heights, rc):
+    for c in range(4):      # ride.RideModel.tyre_loads
+        load = rc[C_STATIC + c] + rc[C_K_T] * (heights[c] - x[3 + c])
+        s[S_LOAD + c] = maximum(load, 0.0) if rc[C_UNILATERAL] != 0.0 else load
 
 
 @jit
@@ -171,16 +194,15 @@ def full_step(s, u, torque, steer, mu, rc, hc, hw, road, n):
         s[S_ROAD + c], s[S_RATE + c] = heights[c], slopes[c] * vx
     x = _ride_step(x0, u, w0, heights, s0, distance, coupling, rc, road)
     s[S_X:S_X + N_RIDE] = x
-    for c in range(4):      # ride.RideModel.tyre_loads
-        load = rc[C_STATIC + c] + rc[C_K_T] * (heights[c] - x[3 + c])
-        s[S_LOAD + c] = maximum(load, 0.0) if rc[C_UNILATERAL] != 0.0 else load
+    _tyre_loads(s, x, heights, rc)
     return _verify(s, rc, n)
 
 
 @jit
 def _verify(s, rc, n):
     """_Plant's checks after a step: finite states, the ride and handling bounds, the spin-out
-    and reversing flags, the lift-off counters."""
+    and reversing flags, the lift-off counters (a ride car's handling part is zero, which passes
+    every handling check and sets no flag)."""
     x, h = s[S_X:S_X + N_RIDE], s[S_H:S_H + N_HANDLING]
     if not (math.isfinite(np.dot(x, x)) and math.isfinite(np.dot(h, h))):
         return NON_FINITE

@@ -8,7 +8,7 @@ from .metrics import Trajectory
 from .plant import SnapshotLog
 
 
-def run(plant, laws=None, progress=None, observers=None):
+def run(plant, laws=None, progress=None, observers=None, compiled=True):
     """Run ``plant`` to its end under ``laws`` ({command kind: law with ``command(snapshot)``};
     a kind without a law commands zero: passive suspension, no wheel torque).
 
@@ -16,6 +16,11 @@ def run(plant, laws=None, progress=None, observers=None):
     snapshot first, with the commands of the previous step; a law listing a name in its
     ``inputs`` gets that observer's output of the previous step as a keyword argument, as the
     graph delivers it (the yaw controller uses the FDD's verdict for step k−1).
+
+    Where the plant and every law have a compiled form and there are no observers (the ride or
+    full car, passive or under the LQR, no yaw control), the run goes through ``run_kernel``'s
+    compiled loop: the same numbers, many times faster. ``compiled=False`` steps in Python all
+    the same (the reference the compiled loop is tested against).
 
     Returns the snapshots, one per step including the final instant, as a
     :class:`~chassis_lab.core.plant.SnapshotLog` (a sequence of Snapshots kept as arrays).
@@ -32,6 +37,9 @@ def run(plant, laws=None, progress=None, observers=None):
     snapshots = SnapshotLog(plant.steps + 1)
     snap = plant.snapshot()
     snapshots.append(snap)
+    if (compiled and not observers and hasattr(plant, 'run_compiled')
+            and plant.run_compiled(laws, snapshots, progress)):
+        return snapshots
     commands, outputs = {}, {}
     while not plant.finished:
         current = {name: o.update(snap, commands) for name, o in observers.items()}

@@ -1,0 +1,170 @@
+"""The offline runner's loop, compiled: whole stretches of a run in one call, for runs whose every
+part has a compiled form (``simulate.run`` asks the plant, the plant asks each law).
+
+A ride or full plant qualifies; a law qualifies when it is none at all, zero (the passive
+suspension, no wheel torque) or the limited linear state feedback of the LQR (u = −K x with the
+start-up hold and the force limit of ``controllers.Limited``); observers (the FDD) and the other
+laws do not, and their runs take the step-by-step path. Each step here is what that path does,
+in its order and with the same compiled pieces: the law's command from snapshot k, the driver's
+brake, the actuators' clipping and faults (``faults.Actuators.apply``), the plant's step
+(``plant_kernel``), then the driver and the friction at the new instant and snapshot k+1 written
+into the run's log. The numbers are the same to the bit (tested, scenario by scenario).
+
+This is what makes the offline runner fast enough for sweeps: about a microsecond a step for the
+ride car and LQR, a few for the full car, instead of tens in Python.
+"""
+import numpy as np
+
+from . import plant_kernel as pk
+from .faults import A_AT_LIMIT, A_SATURATED, F_FACTOR, F_INDEX, F_STUCK
+from .jit import jit
+from .kernels import pursuit
+
+#: law codes: what commands a kind of actuator
+LAW_ZERO, LAW_FEEDBACK = 0, 1
+#: a law's form for the compiled run (its ``kernel_form()``): (code, force limit N, hold end ns,
+#: gain −K or None)
+ZERO_LAW = (LAW_ZERO, 0.0, 0, None)
+#: driver codes: a steering profile known in advance, or the pure-pursuit path follower
+DRIVER_PROFILE, DRIVER_PURSUIT = 0, 1
+
+
+@jit
+def _law_command(law, gain, x, stamp_ns, counts, out):
+    """``controllers.Limited(StateFeedback)``'s command (``law``: code, force limit N, hold end
+    ns; ``gain`` = −K), or zero; ``counts[0]`` counts the corner commands it clips."""
+    for c in range(4):
+        out[c] = 0.0
+    if law[0] != LAW_FEEDBACK or stamp_ns < law[2]:
+        return
+    u = np.dot(gain, x)
+    limit = law[1]
+    largest = 0.0
+    for c in range(4):
+        largest = max(largest, abs(u[c]))
+    for c in range(4):
+        if largest <= limit:
+            out[c] = u[c]
+        else:
+            out[c] = min(max(u[c], -limit), limit)
+            counts[0] += out[c] != u[c]
+
+
+@jit
+def _actuate(command, limit, faults, starts, stuck, applied, counts, stamp_ns):
+    """``faults.Actuators.apply``: ``command`` clipped at ``limit``, then each fault from its
+    start (``stuck``: row 0 the held values, row 1 whether held yet), into ``applied``."""
+    largest = 0.0
+    for c in range(4):
+        largest = max(largest, abs(command[c]))
+    value = np.empty(4)
+    for c in range(4):
+        value[c] = command[c]
+        if largest >= limit:
+            value[c] = min(max(command[c], -limit), limit)
+            counts[A_SATURATED] += value[c] != command[c]
+            counts[A_AT_LIMIT] += abs(command[c]) == limit
+    for f in range(len(starts)):
+        if stamp_ns >= starts[f]:
+            i = int(faults[f, F_INDEX])
+            if faults[f, F_STUCK] != 0.0:
+                if stuck[1, i] == 0.0:
+                    stuck[0, i], stuck[1, i] = applied[i], 1.0
+                value[i] = stuck[0, i]
+            else:
+                value[i] *= faults[f, F_FACTOR]
+    for c in range(4):
+        applied[c] = value[c]
+
+
+@jit
+def _friction(distance, wheelbase, base, patches, mu):
+    """``road.Friction.corner_mu`` into ``mu``."""
+    for c in range(4):
+        mu[c] = base[c % 2]
+    for j in range(patches.shape[0]):
+        for c in range(4):
+            s = distance - wheelbase if c >= 2 else distance
+            if patches[j, 0] <= s < patches[j, 1]:
+                mu[c] = patches[j, 2]
+
+
+@jit
+def run_steps(k, k_end, laws, gains, law_counts, actuators, log, model, s, n, rc, hc, hw, road,
+              timing, brake, driver, profile, path, path_params, friction, ride_road):
+    """Steps k → k_end of a run whose snapshot k is logged; each step writes snapshot k+1 into
+    ``log`` (the columns of ``SnapshotLog.columns_to_fill``). Returns (the step reached, its
+    check's code): on a failed check the loop stops there, with that snapshot not logged.
+    ``laws``, ``gains``, ``law_counts``, ``actuators`` are what ``plant._Plant.run_compiled``
+    packs, ``model`` (0 ride, 1 full) and the rest what the plant's ``_kernel_model`` does."""
+    dt_ns, speed = int(timing[0]), timing[1]
+    (steps, stamps, distance_col, speed_col, road_col, rate_col, mu_col, load_col, x_col, u_col,
+     h_col, torque_col, steer_col, brake_col, angle_col) = log
+    (u_limit, u_faults, u_starts, u_stuck, u_applied, u_counts,
+     t_limit, t_faults, t_starts, t_stuck, t_applied, t_counts) = actuators
+    distances, heights, rates, fixed_mu = ride_road
+    mu = np.empty(4)
+    for c in range(4):
+        mu[c] = mu_col[k, c]
+    steer = steer_col[k]
+    u_cmd, t_cmd = np.empty(4), np.empty(4)
+    while k < k_end:
+        stamp = k * dt_ns
+        _law_command(laws[0], gains, s[pk.S_X:pk.S_X + pk.N_RIDE], stamp, law_counts, u_cmd)
+        _actuate(u_cmd, u_limit, u_faults, u_starts, u_stuck, u_applied, u_counts, stamp)
+        if model == 1:
+            for c in range(4):
+                t_cmd[c] = 0.0
+            if brake[0] > 0.0 and stamp >= brake[1]:
+                for c in range(4):
+                    t_cmd[c] = 0.0 - brake[0]
+            _actuate(t_cmd, t_limit, t_faults, t_starts, t_stuck, t_applied, t_counts, stamp)
+            code = pk.full_step(s, u_applied, t_applied, steer, mu, rc, hc, hw, road, n)
+        else:
+            code = pk.ride_step(s, u_applied, heights[k + 1], distances[k], distances[k + 1], rc,
+                                road, n)
+        k += 1
+        if code != pk.OK:
+            return k, code
+        h = s[pk.S_H:pk.S_H + pk.N_HANDLING]
+        distance = s[pk.S_DISTANCE]
+        if model == 1:
+            if driver == DRIVER_PURSUIT:
+                (grid, cells, points, seg, length, unit, arc, loop) = path
+                steer = pursuit(h[7], h[8], h[9], h[0], grid, cells, points, seg, length, unit,
+                                arc, loop, path_params)
+            else:
+                steer = profile[k]
+            _friction(distance, friction[0], friction[1:3], friction[3:].reshape((-1, 3)), mu)
+        elif fixed_mu[0] != fixed_mu[0]:
+            _friction(distance, friction[0], friction[1:3], friction[3:].reshape((-1, 3)), mu)
+        else:
+            for c in range(4):
+                mu[c] = fixed_mu[c]
+        steps[k], stamps[k], distance_col[k] = k, k * dt_ns, distance
+        speed_col[k] = h[0] if model == 1 else speed
+        for c in range(4):
+            road_col[k, c] = s[pk.S_ROAD + c]
+            rate_col[k, c] = s[pk.S_RATE + c] if model == 1 else rates[k, c]
+            mu_col[k, c] = mu[c]
+            load_col[k, c] = s[pk.S_LOAD + c]
+            u_col[k, c] = u_applied[c]
+        for j in range(pk.N_RIDE):
+            x_col[k, j] = s[pk.S_X + j]
+        if model == 1:
+            for j in range(pk.N_HANDLING):
+                h_col[k, j] = h[j]
+            for c in range(4):
+                torque_col[k, c] = t_applied[c]
+                angle_col[k, c] = s[pk.S_ANGLE + c]
+            steer_col[k] = steer
+            brake_col[k] = brake[0] if k * dt_ns >= brake[1] else 0.0
+        else:
+            steer_col[k], brake_col[k] = 0.0, 0.0
+    return k, pk.OK
+
+
+def friction_array(friction, wheelbase):
+    """[wheelbase, μ left, μ right, then s0, s1, μ of each patch] for :func:`run_steps`."""
+    patches = np.array(friction.patches, dtype=float).reshape(-1)
+    return np.concatenate([[wheelbase, friction.left, friction.right], patches])

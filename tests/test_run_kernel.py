@@ -1,0 +1,104 @@
+"""The offline runner's compiled loop (core/run_kernel.py) against stepping in Python: the same
+snapshots to the bit, the same counters, faults, clipping, progress calls and errors."""
+import numpy as np
+import pytest
+
+from chassis_lab.config import Scenario
+from chassis_lab.core import jit, simulate
+from chassis_lab.core.plant import DivergenceError, Snapshot
+from chassis_lab.tools.offline import offline_setup
+from conftest import SCENARIOS
+
+pytestmark = pytest.mark.skipif(jit.numba is None, reason='numba is not installed')
+
+FIELDS = tuple(Snapshot.__dataclass_fields__)
+RIDE_FAULTS = 'faults=force_fl:stuck@0.3,force_rr:degradation:0.5@0.2,force_fr:amplification:1.5@0.25'
+TORQUE_FAULTS = 'faults=torque_rr:outage@0.4,torque_fl:stuck@0.6,torque_rl:amplification:1.2@0.2'
+
+RUNS = {
+    'ride LQR, bump': ('bump_80kmh', 'lqr', ['duration=1.5', 'road.bump.start=10']),
+    'ride LQR, faults, clipping, contact': (
+        'bump_80kmh', 'lqr', ['duration=1.5', 'road.bump.start=10', 'road.bump.height=0.2',
+                              RIDE_FAULTS, 'force_limit=900', 'suspension_lqr_node:force_limit=1200',
+                              'ride.tyre_contact=unilateral', 'ride.end_stops=true']),
+    'ride passive, ISO road, friction patches': (
+        'iso_c_80kmh', 'passive', ['duration=1.5', 'road.mu_patches=5:12:0.4,20:21:0.7']),
+    'full passive, pure pursuit, rough road': ('full_iso3888_rough_80kmh', None, ['duration=3']),
+    'full LQR, sine, brake, torque faults, μ split': (
+        'full_iso3888_rough_80kmh', 'lqr',
+        ['duration=2', 'driver.type=sine', 'driver.amplitude=0.04', 'driver.t0=0.2',
+         'driver.brake_torque=250', 'driver.brake_start=0.5', TORQUE_FAULTS,
+         'road.mu_left=0.4', 'road.mu_patches=10:25:0.8']),
+}
+
+
+def _both(name, controller, overrides):
+    scenario = Scenario(SCENARIOS / f'{name}.yaml', overrides)
+    out = []
+    for compiled in (True, False):
+        plant, laws, observers = offline_setup(scenario, controller)
+        assert not observers
+        calls = []
+        log = simulate.run(plant, laws, progress=lambda k, n: calls.append((k, n)),
+                           compiled=compiled)
+        out.append((plant, laws, log, calls))
+    return out
+
+
+@pytest.mark.parametrize('label', sorted(RUNS))
+def test_compiled_run_equals_stepping_in_python_to_the_bit(label):
+    (fast, fast_laws, fast_log, fast_calls), (slow, slow_laws, slow_log, slow_calls) = _both(*RUNS[label])
+    assert len(fast_log) == len(slow_log) == slow.steps + 1
+    for field in FIELDS:
+        a, b = fast_log.column(field), slow_log.column(field)
+        assert (a is None) == (b is None), field
+        if a is not None:
+            assert np.array_equal(a, b), (field, np.argwhere(a != b)[:3])
+    assert fast_calls == slow_calls and len(slow_calls) >= 1
+    assert fast.counters() == slow.counters()
+    assert fast.conditions() == slow.conditions()
+    assert fast.k == slow.k == slow.steps
+    for kind, act in slow.actuators.items():
+        other = fast.actuators[kind]
+        assert np.array_equal(other.applied, act.applied) and other._stuck == act._stuck, kind
+    for kind, law in slow_laws.items():
+        assert getattr(fast_laws[kind], 'saturated', 0) == getattr(law, 'saturated', 0), kind
+    snap_fast, snap_slow = fast.snapshot(), slow.snapshot()      # the plant's state after it
+    for field in FIELDS:
+        assert np.array_equal(getattr(snap_fast, field), getattr(snap_slow, field)), field
+
+
+def test_the_cases_exercise_what_they_claim():
+    """The faults fire, the limits clip, wheels leave the ground: else the comparison above would
+    not test those branches."""
+    (fast, laws, log, _), _ = _both(*RUNS['ride LQR, faults, clipping, contact'])
+    assert fast.actuators['suspension'].saturated > 0 and laws['suspension'].saturated > 0
+    assert fast.actuators['suspension']._stuck and fast.liftoffs.sum() > 0
+    (fast, _, log, _), _ = _both(*RUNS['full LQR, sine, brake, torque faults, μ split'])
+    torque = log.column('torque')
+    assert torque[-1, 3] == 0.0 and torque[-1, 2] == pytest.approx(-300.0)   # outage; 1.2 × brake
+    assert len(set(log.column('mu')[:, 0])) >= 2 and np.ptp(log.column('steer')) > 0.039
+
+
+def test_a_diverging_run_fails_as_stepping_does():
+    texts = []
+    for compiled in (True, False):
+        scenario = Scenario(SCENARIOS / 'bump_80kmh.yaml',
+                            ['duration=3', 'road.bump.start=5', 'bound.displacement=0.02'])
+        plant, laws, _ = offline_setup(scenario, 'passive')
+        with pytest.raises(DivergenceError, match='heave exceeded') as caught:
+            simulate.run(plant, laws, compiled=compiled)
+        texts.append((str(caught.value), plant.k))
+    assert texts[0] == texts[1]
+
+
+def test_a_law_without_a_compiled_form_or_an_observer_takes_the_python_path():
+    scenario = Scenario(SCENARIOS / 'bump_80kmh.yaml', ['duration=0.2'])
+    plant, laws, _ = offline_setup(scenario, 'skyhook')
+    plant.reset()
+    log = simulate.SnapshotLog(plant.steps + 1)
+    log.append(plant.snapshot())
+    assert plant.run_compiled(laws, log) is False and plant.k == 0 and len(log) == 1
+    plant, laws, observers = offline_setup(Scenario(SCENARIOS / 'dry_lane_change_30ms_outage.yaml',
+                                                    ['duration=0.05']))
+    assert observers and len(simulate.run(plant, laws, observers=observers)) == plant.steps + 1
