@@ -117,7 +117,7 @@ def test_contact_test_says_clear_only_where_no_contact_force_acts():
 
 @needs_numba
 @pytest.mark.parametrize('name', ['iso3888_1', 'circle_left', 'right_angles'])
-def test_pursuit_steer_equals_the_numpy_driver_to_the_bit(name, monkeypatch):
+def test_pursuit_equals_the_numpy_driver_to_the_bit(name, monkeypatch):
     path = PATHS[name]
     driver = drv.PurePursuit(path, drv.PurePursuitParams(wheelbase=2.7, rear_axle=1.3))
     rng = np.random.default_rng(11)

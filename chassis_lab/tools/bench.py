@@ -19,12 +19,16 @@ ROUND_TRIPS = 3000
 
 WHOLE_GRAPH = 'full_graph_iso3888_rough_outage'
 #: the offline runs measured: label → (scenario, controller replacing the scenario's or None,
-#: target real-time factor or None)
+#: target real-time factor or None, whether the compiled loop may run it)
 OFFLINE_RUNS = {
-    'ride + LQR (thesis bump)': ('bump_80kmh', 'lqr', 1000.0),
-    'handling + RSMC + FDD (dry lane change, outage)': ('dry_lane_change_30ms_outage', None, None),
-    'full + passive (ISO 3888-1 over ISO road)': ('full_iso3888_rough_80kmh', None, 50.0),
-    'full + LQR + RSMC + FDD (whole graph scenario)': (WHOLE_GRAPH, None, 50.0),
+    'ride + LQR (thesis bump)': ('bump_80kmh', 'lqr', 1000.0, True),
+    'handling, no yaw control (dry lane change)': ('dry_lane_change_30ms', 'none', None, True),
+    'handling + RSMC + FDD (dry lane change, outage)': ('dry_lane_change_30ms_outage', None, None,
+                                                        True),
+    'full + passive (ISO 3888-1 over ISO road)': ('full_iso3888_rough_80kmh', None, 50.0, True),
+    'full + passive, stepped in Python (as with an observer)': ('full_iso3888_rough_80kmh', None,
+                                                                None, False),
+    'full + LQR + RSMC + FDD (whole graph scenario)': (WHOLE_GRAPH, None, 50.0, True),
 }
 #: lockstep targets, recorded, real-time factor: the ride graph (plant + LQR), the whole graph
 LOCKSTEP_TARGETS = {'ride': 2.0, 'whole': 1.0}
@@ -45,15 +49,16 @@ def _scenario(name, overrides):
     return Scenario(config_dir() / 'scenarios' / f'{name}.yaml', overrides)
 
 
-def offline_rtf(scenario_name, duration, controller=None):
+def offline_rtf(scenario_name, duration, controller=None, compiled=True):
     """Real-time factor of an offline run of a scenario (simulated s per wall s), after a short
-    warm-up run (numba's compile or cache load is start-up, not speed)."""
+    warm-up run (numba's compile or cache load is start-up, not speed); ``compiled=False``
+    steps in Python even where the compiled loop could run."""
     plant, laws, observers = offline_setup(_scenario(scenario_name, ['duration=0.01']), controller)
-    run(plant, laws, observers=observers)
+    run(plant, laws, observers=observers, compiled=compiled)
     plant, laws, observers = offline_setup(_scenario(scenario_name, [f'duration={duration}']),
                                            controller)
     start = time.perf_counter()
-    run(plant, laws, observers=observers)
+    run(plant, laws, observers=observers, compiled=compiled)
     wall = time.perf_counter() - start
     return {'scenario': scenario_name, 'sim_s': duration, 'wall_s': wall,
             'real_time_factor': duration / wall, 'steps_per_s': plant.steps / wall}
@@ -199,10 +204,10 @@ def main(args):
     """Run every measurement and print a summary (or JSON)."""
     results = {'machine': {'cpus': os.cpu_count()}}
     results['offline'] = {}
-    for label, (name, controller, target) in OFFLINE_RUNS.items():
+    for label, (name, controller, target, compiled) in OFFLINE_RUNS.items():
         _say(f'offline core, {label} ...')
-        results['offline'][label] = dict(offline_rtf(name, 30.0 if controller else 7.0, controller),
-                                         target=target)
+        results['offline'][label] = dict(offline_rtf(name, 30.0 if controller else 7.0, controller,
+                                                     compiled), target=target)
     _say(f'offline peak memory, {MEMORY_RUN[0]} for {" and ".join(f"{d:g}" for d in MEMORY_RUN[1])} s ...')
     results['offline_memory'] = offline_memory()
     _say('bare rclpy round trip between two processes ...')
