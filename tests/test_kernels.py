@@ -194,3 +194,63 @@ def test_compiled_full_step_fails_as_the_reference_does(overrides, spoil, messag
                 plant.step({'torque': np.full(4, 200.0)})
         texts.append(str(caught.value))
     assert texts[0] == texts[1]
+
+
+@needs_numba
+def test_linear_step_sums_each_row_left_to_right_and_agrees_with_blas_to_rounding():
+    """kernels.linear_step is Φx + Γu u + Γ0 w0 + Γ1 w1 + Γc c with each row of each product
+    summed left to right from 0.0: exactly a plain Python loop in that order, and numpy's BLAS
+    products to a few units in the last place."""
+    rng = np.random.default_rng(12)
+    M = rng.normal(size=(14, 32))
+    for _ in range(200):
+        x, u, w0, w1, c = (rng.normal(size=n) * rng.choice([1e-3, 1.0, 1e3]) for n in (14, 4, 4, 4, 6))
+        for coupling in (c, np.zeros(0)):
+            got = np.empty(14)
+            kernels.linear_step(M, x, u, w0, w1, coupling, got)
+            parts = [(0, x), (14, u), (18, w0), (22, w1)] + ([(26, coupling)] if len(coupling) else [])
+            by_hand = []
+            for r in range(14):
+                total = None
+                for first, v in parts:
+                    acc = 0.0
+                    for j, value in enumerate(v):
+                        acc += float(M[r, first + j]) * float(value)
+                    total = acc if total is None else total + acc
+                by_hand.append(total)
+            assert got.tolist() == by_hand
+            blas = M[:, :14] @ x + M[:, 14:18] @ u + M[:, 18:22] @ w0 + M[:, 22:26] @ w1
+            if len(coupling):
+                blas = blas + M[:, 26:] @ coupling
+            scale = np.abs(M).sum(axis=1) * max(np.abs(v).max() for _, v in parts)
+            assert np.all(np.abs(got - blas) <= 1e-15 * scale)
+    gain = rng.normal(size=(4, 14))
+    x = rng.normal(size=14)
+    by_hand = []
+    for row in gain:
+        acc = 0.0                  # (not sum(): Python 3.12's compensates)
+        for a, b in zip(row, x):
+            acc += float(a) * float(b)
+        by_hand.append(acc)
+    assert kernels.matvec(gain, x).tolist() == by_hand
+
+
+def test_a_changed_core_source_drops_numbas_cached_code(tmp_path):
+    """numba checks only the loaded function's own file; a change in any core module must drop
+    the whole cache, or a kernel would keep the old code of a kernel it calls."""
+    (tmp_path / 'a.py').write_text('x = 1\n')
+    (tmp_path / 'b.py').write_text('y = 2\n')
+    cache = tmp_path / '__pycache__'
+    cache.mkdir()
+    cached = [cache / 'a.f-1.py311.nbi', cache / 'a.f-1.py311.1.nbc']
+    for f in cached:
+        f.write_bytes(b'old')
+    jit.drop_stale_cache(tmp_path)                       # no stamp yet: dropped, stamped
+    assert not any(f.exists() for f in cached) and (cache / 'numba_sources.sha256').exists()
+    for f in cached:
+        f.write_bytes(b'new')
+    jit.drop_stale_cache(tmp_path)                       # nothing changed: kept
+    assert all(f.exists() for f in cached)
+    (tmp_path / 'b.py').write_text('y = 3\n')
+    jit.drop_stale_cache(tmp_path)                       # another module changed: dropped
+    assert not any(f.exists() for f in cached)

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import dyc, fdd
+from .jit import enabled as compiled
+from .kernels import matvec
 from .reference import REFERENCE_PARAMS
 from .run_kernel import LAW_FEEDBACK, ZERO_LAW
 from .params import Param, ParameterError, validate
@@ -67,9 +69,12 @@ class StateFeedback:
 
     def __init__(self, K):
         self.K = np.asarray(K)
+        self._gain = np.ascontiguousarray(-self.K, dtype=float)
 
     def command(self, snapshot):
-        return -self.K @ snapshot.x
+        if compiled():      # each row summed in a fixed order, as the plant's step (kernels.matvec)
+            return matvec(self._gain, np.ascontiguousarray(snapshot.x, dtype=float))
+        return self._gain @ snapshot.x
 
 
 class Skyhook:
@@ -108,7 +113,7 @@ class Limited:
         limit (u = (−K) x, as ``StateFeedback`` computes it), or None for another inner law."""
         if not isinstance(self.law, StateFeedback):
             return None
-        return (LAW_FEEDBACK, float(self.force_limit), self.hold_ns, np.ascontiguousarray(-self.law.K, dtype=float))
+        return (LAW_FEEDBACK, float(self.force_limit), self.hold_ns, self.law._gain)
 
 
 def build_suspension_law(values, vehicle):

@@ -13,6 +13,14 @@ rounding and leaves the rest to the reference.
   one point (``loop_from`` passed as −1 for an open path); :func:`pursuit`:
   ``drivers.PurePursuit.steer``;
 - :func:`py_hypot`: CPython's ``math.hypot`` (the reference's, where libm's may differ);
+- :func:`matvec`, :func:`linear_step`: the ride model's exact linear step and the LQR's u = −K x
+  with each product summed left to right. These are the one exception to "the same numbers as
+  numpy": numpy's ``@`` goes to BLAS, whose summation order depends on the CPU (its kernels
+  split a row into interleaved partial sums); the fixed order gives the same numbers on every
+  machine, within a few units in the last place of BLAS's (tested), at a tenth of the cost of a
+  library call on these small matrices. Every compiled path (the plant step in Python, the
+  node, the full-car kernel, the compiled run) uses them, so they agree with one another to the
+  bit; only the numpy path (no numba, or ``CHASSIS_LAB_NO_NUMBA=1``) differs in the last place;
 - :func:`corner_inputs_at`: ``road.Road.corner_inputs`` at one distance;
 - :func:`clear_of_contact`: True when no contact force of ``ride.RideModel.contact_forces``
   can act, with a margin far above rounding;
@@ -233,6 +241,57 @@ def corner_inputs_at(s_front, wheelbase, xs_left, hs_left, slopes_left, xs_right
             heights[corner], slopes[corner] = _track_at(s, xs_left, hs_left, slopes_left)
         else:
             heights[corner], slopes[corner] = _track_at(s, xs_right, hs_right, slopes_right)
+
+
+@jit
+def product_into(A, first, x, out, add):
+    """out = A[:, first:first + len(x)] x, each row summed left to right from 0.0 (then added
+    to ``out`` when ``add``); four rows at a time, so that their sums run side by side."""
+    rows, n = A.shape[0], len(x)
+    r = 0
+    while r + 4 <= rows:
+        a0, a1, a2, a3 = 0.0, 0.0, 0.0, 0.0
+        for c in range(n):
+            xc = x[c]
+            a0 += A[r, first + c] * xc
+            a1 += A[r + 1, first + c] * xc
+            a2 += A[r + 2, first + c] * xc
+            a3 += A[r + 3, first + c] * xc
+        if add:
+            out[r], out[r + 1], out[r + 2], out[r + 3] = (out[r] + a0, out[r + 1] + a1,
+                                                          out[r + 2] + a2, out[r + 3] + a3)
+        else:
+            out[r], out[r + 1], out[r + 2], out[r + 3] = a0, a1, a2, a3
+        r += 4
+    while r < rows:
+        a0 = 0.0
+        for c in range(n):
+            a0 += A[r, first + c] * x[c]
+        out[r] = out[r] + a0 if add else a0
+        r += 1
+
+
+@jit
+def matvec(A, x):
+    """A x with each row summed left to right: the same numbers on every CPU (BLAS's order
+    depends on the CPU's kernel), and without a library call's overhead on a 14×14 product."""
+    out = np.empty(A.shape[0])
+    product_into(A, 0, x, out, False)
+    return out
+
+
+@jit
+def linear_step(M, x, u, w0, w1, coupling, out):
+    """``DiscreteLinear.step`` into ``out`` with M = [Φ Γ_u Γ_0 Γ_1 Γ_c] side by side:
+    Φ x + Γ_u u + Γ_0 w0 + Γ_1 w1, then + Γ_c c when ``coupling`` has any entries; each product
+    as :func:`matvec`, the vectors added left to right as numpy adds them."""
+    n, m, q = len(x), len(u), len(w0)
+    product_into(M, 0, x, out, False)
+    product_into(M, n, u, out, True)
+    product_into(M, n + m, w0, out, True)
+    product_into(M, n + m + q, w1, out, True)
+    if len(coupling) > 0:
+        product_into(M, n + m + 2 * q, coupling, out, True)
 
 
 #: how far from the onset of a contact force the compiled test must find every corner to say

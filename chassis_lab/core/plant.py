@@ -203,6 +203,14 @@ class SnapshotLog(Sequence):
         return sum(c.nbytes for c in self._columns.values()) if self._columns else 0
 
 
+_NO_COUPLING = np.zeros(0)
+
+
+def _floats(a):
+    """``a`` as a contiguous float64 array (itself when it is one)."""
+    return np.ascontiguousarray(a, dtype=float)
+
+
 class RideDynamics:
     """One step of the ride model: exact linear step, contact sub-steps, coupling inputs.
 
@@ -215,6 +223,10 @@ class RideDynamics:
         self.road = road
         self.discrete = discretize(model.A, model.B, model.F, dt)
         self.coupling = discretize(model.A, self._coupling_matrix(), model.F, dt).Gu if coupled else None
+        d = self.discrete
+        #: [Φ Γ_u Γ_0 Γ_1 Γ_c] side by side, for the compiled linear step (kernels.linear_step)
+        self.linear_matrix = np.hstack([d.Phi, d.Gu, d.G0, d.G1,
+                                        self.coupling if coupled else np.zeros((2 * N_DOF, 6))])
         if model.options.nonlinear:
             n = model.options.contact_substeps
             self._sub = discretize(model.A, model.B, model.F, dt / n)
@@ -243,9 +255,15 @@ class RideDynamics:
     def step(self, x, u, w0, w1, s0, s1, coupling=None):
         """x at the step's end, from x at its start, force u, the road w0, w1 at its ends (at
         front-axle distances s0, s1) and the coupling inputs (or None)."""
-        x_linear = self.discrete.step(x, u, w0, w1)
-        if coupling is not None:
-            x_linear = x_linear + self.coupling @ coupling
+        if compiled():
+            x_linear = np.empty(2 * N_DOF)
+            kernels.linear_step(self.linear_matrix, _floats(x), _floats(u), _floats(w0),
+                                _floats(w1), _NO_COUPLING if coupling is None else _floats(coupling),
+                                x_linear)
+        else:
+            x_linear = self.discrete.step(x, u, w0, w1)
+            if coupling is not None:
+                x_linear = x_linear + self.coupling @ coupling
         if not self.model.options.nonlinear or not (self._in_contact(x, w0)
                                                     or self._in_contact(x_linear, w1)):
             return x_linear
@@ -792,8 +810,7 @@ def _kernel_constants(ride, dt, bounds, transfer=None):
     sub = ride.discrete if linear else ride._sub
     no_coupling = np.zeros((fk.N_RIDE, 6))
     coupling = ride.coupling if ride.coupling is not None else no_coupling
-    matrices = dict(phi=ride.discrete.Phi, gu=ride.discrete.Gu, g0=ride.discrete.G0,
-                    g1=ride.discrete.G1, gc=coupling,
+    matrices = dict(linear=ride.linear_matrix,
                     transfer=np.zeros((6, 2)) if transfer is None else transfer,
                     geometry=model.G, sub_phi=sub.Phi, sub_gu=sub.Gu, sub_g0=sub.G0, sub_g1=sub.G1,
                     sub_gc=coupling if linear or ride._sub_coupling is None else ride._sub_coupling,

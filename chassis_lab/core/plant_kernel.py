@@ -8,9 +8,9 @@ of which the plant's ``x``, ``h``, ``wheel_angle``, ``road_height``, ``road_rate
 
 The kernel repeats the reference (``FullPlant._advance`` with ``RideDynamics.step`` and
 ``HandlingDynamics.step``, then ``_Plant._verify``) operation for operation, in the same order,
-through the same compiled pieces (:mod:`.handling_kernel`, :mod:`.kernels`) and products
-through np.dot (the BLAS numpy's ``@`` calls), so the numbers are the same to the bit (tested
-over whole runs). A diverged state is a return code; the plant raises the error with its text.
+through the same compiled pieces (:mod:`.handling_kernel`, :mod:`.kernels`: the linear step's
+products in a fixed order, the contact sub-steps' through np.dot), so the numbers are the same to
+the bit (tested over whole runs). A diverged state is a return code; the plant raises the error with its text.
 """
 import math
 
@@ -19,7 +19,7 @@ import numpy as np
 from . import handling_kernel as hk
 from .jit import jit
 from .kernels import (clear_of_contact, contact_forces_into, contact_substeps,
-                      corner_inputs_at, maximum)
+                      corner_inputs_at, linear_step, maximum)
 from .ride import N_DOF
 
 # --- the state array ``s`` ------------------------------------------------------------------
@@ -46,8 +46,8 @@ C_LIMIT_D, C_LIMIT_A, C_LIMIT_SPEED, C_LIMIT_WHEEL = range(5, 9)
 C_STATIC = 9                                       # static wheel loads (4)
 C_CONTACT = C_STATIC + 4                           # kernels' contact array (9)
 C_STOP_K = C_CONTACT + 9                           # stop rates k1, k3
-_MATRICES = (('phi', N_RIDE, N_RIDE), ('gu', N_RIDE, 4), ('g0', N_RIDE, 4), ('g1', N_RIDE, 4),
-             ('gc', N_RIDE, 6), ('transfer', 6, 2), ('geometry', 3, 4),
+N_LINEAR = N_RIDE + 3 * 4 + 6         # the columns of [Φ Γ_u Γ_0 Γ_1 Γ_c]
+_MATRICES = (('linear', N_RIDE, N_LINEAR), ('transfer', 6, 2), ('geometry', 3, 4),
              ('sub_phi', N_RIDE, N_RIDE), ('sub_gu', N_RIDE, 4), ('sub_g0', N_RIDE, 4),
              ('sub_g1', N_RIDE, 4), ('sub_gc', N_RIDE, 6), ('sub_wheel', N_RIDE, 4))
 _OFFSETS = {}
@@ -55,8 +55,8 @@ _at = C_STOP_K + 2
 for _name, _rows, _cols in _MATRICES:
     _OFFSETS[_name] = _at
     _at += _rows * _cols
-(O_PHI, O_GU, O_G0, O_G1, O_GC, O_TRANSFER, O_GEOMETRY, O_SUB_PHI, O_SUB_GU, O_SUB_G0, O_SUB_G1,
- O_SUB_GC, O_SUB_WHEEL) = (_OFFSETS[name] for name, _, _ in _MATRICES)
+(O_LINEAR, O_TRANSFER, O_GEOMETRY, O_SUB_PHI, O_SUB_GU, O_SUB_G0, O_SUB_G1, O_SUB_GC,
+ O_SUB_WHEEL) = (_OFFSETS[name] for name, _, _ in _MATRICES)
 C_FRACTIONS = _at                                  # the contact sub-steps' fractions (n + 1)
 
 #: return codes of :func:`full_step`
@@ -91,6 +91,9 @@ def pack_road(road):
     return np.concatenate([[len(xs_l), len(xs_r)], xs_l, hs_l, sl_l, xs_r, hs_r, sl_r]).astype(float)
 
 
+_NO_COUPLING = np.zeros(0)
+
+
 @jit
 def _matrix(rc, offset, rows, cols):
     return rc[offset:offset + rows * cols].reshape((rows, cols))
@@ -122,10 +125,8 @@ def _in_contact(x, z_r, geometry, contact, stop_k):
 def _ride_step(x, u, w0, w1, s0, s1, coupling, rc, road):
     """RideDynamics.step: the exact linear step (plus the coupling inputs, if there are any), or
     the contact sub-steps."""
-    linear = (np.dot(_matrix(rc, O_PHI, N_RIDE, N_RIDE), x) + np.dot(_matrix(rc, O_GU, N_RIDE, 4), u)
-              + np.dot(_matrix(rc, O_G0, N_RIDE, 4), w0) + np.dot(_matrix(rc, O_G1, N_RIDE, 4), w1))
-    if len(coupling) > 0:
-        linear = linear + np.dot(_matrix(rc, O_GC, N_RIDE, 6), coupling)
+    linear = np.empty(N_RIDE)
+    linear_step(_matrix(rc, O_LINEAR, N_RIDE, N_LINEAR), x, u, w0, w1, coupling, linear)
     if rc[C_NONLINEAR] == 0.0:
         return linear
     geometry = _matrix(rc, O_GEOMETRY, 3, 4)
@@ -147,8 +148,8 @@ def ride_step(s, u, w1, s0, s1, rc, road, n):
     """Advance the ride car's state ``s`` (``RidePlant``: no handling part, the road ``w1`` and
     the distance ``s1`` at the step's end given, those at its start in ``s`` and ``s0``) one step
     with forces ``u``; as :func:`full_step` otherwise."""
-    w0 = s[S_ROAD:S_ROAD + 4].copy()
-    x = _ride_step(s[S_X:S_X + N_RIDE].copy(), u, w0, w1, s0, s1, np.empty(0), rc, road)
+    x = _ride_step(s[S_X:S_X + N_RIDE], u, s[S_ROAD:S_ROAD + 4], w1, s0, s1, _NO_COUPLING, rc,
+                   road)      # (reads its inputs, returns a new array)
     s[S_X:S_X + N_RIDE] = x
     s[S_ROAD:S_ROAD + 4] = w1
     s[S_DISTANCE] = s1
@@ -204,7 +205,12 @@ def _verify(s, rc, n):
     and reversing flags, the lift-off counters (a ride car's handling part is zero, which passes
     every handling check and sets no flag)."""
     x, h = s[S_X:S_X + N_RIDE], s[S_H:S_H + N_HANDLING]
-    if not (math.isfinite(np.dot(x, x)) and math.isfinite(np.dot(h, h))):
+    ride, handling = 0.0, 0.0       # x·x and h·h, finite exactly when every entry is
+    for j in range(N_RIDE):
+        ride += x[j] * x[j]
+    for j in range(N_HANDLING):
+        handling += h[j] * h[j]
+    if not (math.isfinite(ride) and math.isfinite(handling)):
         return NON_FINITE
     limit_d, limit_a = rc[C_LIMIT_D], rc[C_LIMIT_A]
     scaled = 0.0

@@ -18,7 +18,7 @@ import numpy as np
 from . import plant_kernel as pk
 from .faults import A_AT_LIMIT, A_SATURATED, F_FACTOR, F_INDEX, F_STUCK
 from .jit import jit
-from .kernels import pursuit
+from .kernels import product_into, pursuit
 
 #: law codes: what commands a kind of actuator
 LAW_ZERO, LAW_FEEDBACK = 0, 1
@@ -30,14 +30,15 @@ DRIVER_PROFILE, DRIVER_PURSUIT = 0, 1
 
 
 @jit
-def _law_command(law, gain, x, stamp_ns, counts, out):
+def _law_command(law, gain, x, stamp_ns, counts, out, u):
     """``controllers.Limited(StateFeedback)``'s command (``law``: code, force limit N, hold end
-    ns; ``gain`` = −K), or zero; ``counts[0]`` counts the corner commands it clips."""
+    ns; ``gain`` = −K), or zero, into ``out`` (``u``: scratch); ``counts[0]`` counts the corner
+    commands it clips."""
     for c in range(4):
         out[c] = 0.0
     if law[0] != LAW_FEEDBACK or stamp_ns < law[2]:
         return
-    u = np.dot(gain, x)
+    product_into(gain, 0, x, u, False)      # = kernels.matvec(gain, x), StateFeedback's u
     limit = law[1]
     largest = 0.0
     for c in range(4):
@@ -51,13 +52,13 @@ def _law_command(law, gain, x, stamp_ns, counts, out):
 
 
 @jit
-def _actuate(command, limit, faults, starts, stuck, applied, counts, stamp_ns):
+def _actuate(command, limit, faults, starts, stuck, applied, counts, stamp_ns, value):
     """``faults.Actuators.apply``: ``command`` clipped at ``limit``, then each fault from its
-    start (``stuck``: row 0 the held values, row 1 whether held yet), into ``applied``."""
+    start (``stuck``: row 0 the held values, row 1 whether held yet), into ``applied``
+    (``value``: scratch)."""
     largest = 0.0
     for c in range(4):
         largest = max(largest, abs(command[c]))
-    value = np.empty(4)
     for c in range(4):
         value[c] = command[c]
         if largest >= limit:
@@ -107,18 +108,20 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, model, s, n, rc
     for c in range(4):
         mu[c] = mu_col[k, c]
     steer = steer_col[k]
-    u_cmd, t_cmd = np.empty(4), np.empty(4)
+    u_cmd, t_cmd, scratch = np.empty(4), np.empty(4), np.empty(4)
     while k < k_end:
         stamp = k * dt_ns
-        _law_command(laws[0], gains, s[pk.S_X:pk.S_X + pk.N_RIDE], stamp, law_counts, u_cmd)
-        _actuate(u_cmd, u_limit, u_faults, u_starts, u_stuck, u_applied, u_counts, stamp)
+        _law_command(laws[0], gains, s[pk.S_X:pk.S_X + pk.N_RIDE], stamp, law_counts, u_cmd,
+                     scratch)
+        _actuate(u_cmd, u_limit, u_faults, u_starts, u_stuck, u_applied, u_counts, stamp, scratch)
         if model == 1:
             for c in range(4):
                 t_cmd[c] = 0.0
             if brake[0] > 0.0 and stamp >= brake[1]:
                 for c in range(4):
                     t_cmd[c] = 0.0 - brake[0]
-            _actuate(t_cmd, t_limit, t_faults, t_starts, t_stuck, t_applied, t_counts, stamp)
+            _actuate(t_cmd, t_limit, t_faults, t_starts, t_stuck, t_applied, t_counts, stamp,
+                     scratch)
             code = pk.full_step(s, u_applied, t_applied, steer, mu, rc, hc, hw, road, n)
         else:
             code = pk.ride_step(s, u_applied, heights[k + 1], distances[k], distances[k + 1], rc,
