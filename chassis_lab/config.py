@@ -288,8 +288,12 @@ class Scenario:
             names[controller_spec(choice).kind] = choice
         for kind, name in names.items():
             if kind not in kinds:
-                raise ParameterError(f"controller {name!r} gives {kind} commands, which model "
-                                     f"{self.plant['model']!r} does not take")
+                where = ('--controller' if name == choice else
+                         f"the scenario's {LAUNCH_SECTION} 'controllers'")
+                raise ParameterError(f"controller {name!r} ({where}) gives {kind} commands, which "
+                                     f"model {self.plant['model']!r} does not take; it takes "
+                                     f"{' and '.join(kinds)} commands (name its controllers with "
+                                     "--controller, or edit 'controllers')")
         return [names[kind] for kind in kinds]
 
     def law(self, name):

@@ -76,7 +76,7 @@ def parse_faults(text, owner='plant_node'):
         except ValueError:
             raise bad('has a start or factor that is not a number') from None
         if not (math.isfinite(start_s) and start_s >= 0.0):
-            raise bad('starts at a time that is not finite and >= 0')
+            raise bad('must start at a finite time >= 0 s')
         if kind in ('degradation', 'amplification'):
             if factor is None:
                 raise bad(f'needs a factor ({kind}:F)')

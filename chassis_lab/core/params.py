@@ -9,6 +9,11 @@ class ParameterError(ValueError):
     """A parameter value outside its accepted range; the message names both."""
 
 
+def _number(value):
+    """A bound as written: whole numbers in full (2147483647, not 2.14748e+09), others by %g."""
+    return str(int(value)) if float(value).is_integer() and abs(value) < 1e15 else f'{value:g}'
+
+
 @dataclass(frozen=True)
 class Param:
     """One parameter: name (dotted for nested YAML), default, description, unit and range."""
@@ -29,8 +34,8 @@ class Param:
         if isinstance(self.default, bool):
             return 'true or false'
         if isinstance(self.default, (int, float)):
-            lo = '-inf' if self.lo is None else f'{self.lo:g}'
-            hi = 'inf' if self.hi is None else f'{self.hi:g}'
+            lo = '-inf' if self.lo is None else _number(self.lo)
+            hi = 'inf' if self.hi is None else _number(self.hi)
             left = '(' if self.lo_open or self.lo is None else '['
             kind = 'a whole number' if isinstance(self.default, int) else 'a number'
             return f'{kind} in {left}{lo}, {hi}]' + (f' {self.unit}' if self.unit else '')

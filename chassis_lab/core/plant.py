@@ -487,6 +487,12 @@ class _Plant:
     def conditions(self):
         """[(severity 'note' or 'warn', text)]: what the run has shown that a user must know."""
         out = []
+        end_ns = self.steps * self.dt_ns
+        for actuators in self.actuators.values():
+            for f in actuators.faults:
+                if f.start_ns > end_ns:
+                    out.append(('note', f'fault {f} starts after the run ends '
+                                        f'({end_ns * 1e-9:g} s) and never acts'))
         if self._ride_state() is not None and self.liftoffs.any():
             if self.model.options.tyre_contact == 'linear':
                 out.append(('warn', "a linear tyre pulled a wheel down (negative normal load): "

@@ -116,7 +116,8 @@ PLANT_PARAMS = (
     Param('realtime_rate', 1000.0, 'control rate in realtime mode', 'Hz', 1.0, 10000.0),
     Param('command_timeout', 0.05, 'realtime: a command older than this (simulation time) is '
           'absent and the actuator passive; 0 disables', 's', 0.0, 3600.0),
-    Param('display_rate', 100.0, 'rate of vehicle/odom, imu, suspension, road', 'Hz', 0.0, 10000.0),
+    Param('display_rate', 100.0, 'rate of the display topics vehicle/odom, imu, suspension, road, '
+          'wheels, tyres', 'Hz', 0.0, 10000.0),
     Param('diagnostics_rate', 1.0, 'rate of diagnostics', 'Hz', 0.0, 100.0),
     Param('stats_file', '', 'write timing and command statistics as JSON here at exit'),
 )

@@ -40,8 +40,9 @@ def _scenario_args(p):
                    'config/scenarios/bump_80kmh.yaml')
     p.add_argument('--controller', default=None,
                    help="a controller replacing the scenario's one of the same kind: passive, "
-                   "skyhook, lqr (suspension), none (wheel torque); default: the scenario's "
-                   "'controllers', else passive suspension and no torque")
+                   "skyhook, lqr (suspension), none, smc, rsmc (wheel torque; rsmc runs with the "
+                   "FDD); default: the scenario's 'controllers', else passive suspension and no "
+                   "torque")
     _set_arg(p, "set NAME on every node that declares it (e.g. duration=3; vehicle=physical "
              "reaches plant and controller) or on one node with NODE:NAME=VALUE; a name no node "
              "declares is refused; repeatable")
@@ -50,7 +51,9 @@ def _scenario_args(p):
                    "the scenario's one of its kind, and print one table with the change against "
                    'the first')
     p.add_argument('--plot', default=None, metavar='PNG', type=checks.figure_file,
-                   help='save heave, pitch acceleration and actuator forces vs time')
+                   help="save the run's time histories: heave and pitch acceleration and the "
+                   'actuator forces of a ride car; yaw rate, side slip, wheel speeds, torques '
+                   'and tyre forces of a handling or full car (.png, .pdf, .svg)')
     p.add_argument('--window', default=None, metavar='T0,T1', type=checks.window,
                    help='time window of the plot, s (0 <= T0 < T1)')
     p.add_argument('--json', action='store_true', help='print the results as JSON')
@@ -179,8 +182,8 @@ def build_parser():
 
     ana = sub.add_parser('analyze', formatter_class=argparse.RawDescriptionHelpFormatter,
                          help='metrics, plots and a report from recordings (no ROS needed)',
-                         description='Read vehicle/state from recordings and print the ride '
-                         'metrics (the same the launcher prints for the run); with --compare, '
+                         description='Read vehicle/state from recordings and print the ride and '
+                         'handling metrics (the same the launcher prints for the run); with --compare, '
                          'one table with the change against the first; with --plots, PNGs and '
                          'report.md in a folder. A recording whose recorder was killed is read '
                          'up to its last complete chunk, and the output says so.',
