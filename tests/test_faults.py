@@ -111,3 +111,12 @@ def test_driver_brake_acts_on_every_wheel_from_its_start():
     torque = {snap.stamp_ns: snap.torque for snap in snaps}
     np.testing.assert_array_equal(torque[500 * MS], np.zeros(4))        # applied over [0.499, 0.5)
     np.testing.assert_array_equal(torque[501 * MS], np.full(4, -400.0))
+
+
+def test_a_fault_after_the_end_of_the_run_is_a_note_not_silence():
+    s = Scenario(SCENARIOS / 'dry_lane_change_30ms.yaml',
+                 ['duration=0.2', 'faults=torque_rr:outage@99,torque_fl:degradation:0.5@0.2'])
+    plant = build_plant(s.plant, s.vehicle)
+    simulate.run(plant)
+    notes = [text for level, text in plant.conditions() if 'after the run ends' in text]
+    assert notes == ['fault torque_rr:outage@99 starts after the run ends (0.2 s) and never acts']
