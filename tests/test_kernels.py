@@ -131,7 +131,8 @@ def test_pursuit_equals_the_numpy_driver_to_the_bit(name, monkeypatch):
 
 
 def _full_runs(name, overrides, commands):
-    """Snapshots of the same full-car run stepped by the compiled step and by the reference."""
+    """Snapshots of the same full- or handling-car run stepped by the compiled step and by the
+    reference."""
     scenario = Scenario(SCENARIOS / f'{name}.yaml', overrides)
     runs = []
     for kernel in (True, False):
@@ -150,9 +151,12 @@ def _full_runs(name, overrides, commands):
 @needs_numba
 @pytest.mark.parametrize('name, overrides', [
     ('full_iso3888_rough_80kmh', ['duration=5']),       # the rough road lifts a wheel
+    ('mu_split_40ms_outage', ['duration=2.5']),         # the handling car: brake, outage, split
     ('full_graph_iso3888_rough_outage', ['duration=2.5', 'driver.brake_torque=300', 'driver.brake_start=1.0']),
 ])
 def test_compiled_full_step_equals_the_reference_step_to_the_bit(name, overrides):
+    """The full car's and the handling car's one-call steps (plant_kernel) against stepping
+    their models in Python."""
     def commands(k):
         wave = np.sin(0.01 * k + np.arange(4))
         return {'suspension': 800.0 * wave, 'torque': 150.0 * wave[::-1]}
@@ -161,9 +165,11 @@ def test_compiled_full_step_equals_the_reference_step_to_the_bit(name, overrides
         for field in ('x', 'u', 'h', 'torque', 'wheel_angle', 'road', 'road_rate', 'mu',
                       'tyre_load', 'distance', 'speed', 'steer', 'brake'):
             assert np.array_equal(getattr(a, field), getattr(b, field)), (field, a.step)
+            assert (getattr(a, field) is None) == (getattr(b, field) is None), field
     assert kernel.liftoffs.sum() > 0 or name != 'full_iso3888_rough_80kmh'
     assert kernel.counters() == reference.counters()
-    assert np.array_equal(kernel.body_moment, reference.body_moment)
+    if name.startswith('full'):
+        assert np.array_equal(kernel.body_moment, reference.body_moment)
     assert (kernel.spun_out, kernel.reversed) == (reference.spun_out, reference.reversed)
 
 

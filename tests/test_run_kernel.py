@@ -24,6 +24,11 @@ RUNS = {
     'ride passive, ISO road, friction patches': (
         'iso_c_80kmh', 'passive', ['duration=1.5', 'road.mu_patches=5:12:0.4,20:21:0.7']),
     'full passive, pure pursuit, rough road': ('full_iso3888_rough_80kmh', None, ['duration=3']),
+    'handling, no yaw control, sine, outage, brake': (
+        'dry_lane_change_30ms_outage', 'none', ['duration=2.5', 'driver.brake_torque=200',
+                                               'driver.brake_start=1.0']),
+    'handling, no yaw control, ISO lane change, μ patches': (
+        'iso3888_80kmh', 'none', ['duration=2', 'road.mu_patches=20:30:0.5']),
     'full LQR, sine, brake, torque faults, μ split': (
         'full_iso3888_rough_80kmh', 'lqr',
         ['duration=2', 'driver.type=sine', 'driver.amplitude=0.04', 'driver.t0=0.2',

@@ -611,6 +611,36 @@ class HandlingPlant(_Plant):
         self.spun_out = self.reversed = False
         self.tyre_load = self._normal_loads()
         self._sense()
+        #: True: each step is one compiled call (``plant_kernel``: the same numbers)
+        self.compiled = compiled() and self.handling._dynamics.compiled
+        if self.compiled:
+            self._into_kernel_arrays()
+
+    #: the attributes that live in the kernel's state array: name, where, size
+    _KERNEL_FIELDS = (('h', fk.S_H, fk.N_HANDLING), ('wheel_angle', fk.S_ANGLE, 4),
+                      ('tyre_load', fk.S_LOAD, 4))
+    #: ``run_kernel``'s code of the model
+    _KERNEL_MODEL = 2
+
+    def _into_kernel_arrays(self):
+        """Move the state and the counters into the kernel's two arrays; the attributes become
+        views of them (so what a caller writes into ``h`` is stepped from)."""
+        s, n = np.zeros(fk.N_S), np.zeros(fk.N_COUNTS, dtype=np.int64)
+        for name, at, size in self._KERNEL_FIELDS:
+            s[at:at + size] = getattr(self, name)
+            setattr(self, name, s[at:at + size])
+        s[fk.S_DISTANCE] = self.distance
+        self.liftoffs, self.airborne_steps = n[fk.N_LIFTOFFS:][:4], n[fk.N_AIRBORNE:][:4]
+        self._s, self._n = s, n
+        if not hasattr(self, '_rc'):
+            self._rc, self._road = self._kernel_constants()
+
+    def _kernel_constants(self):
+        """(constants, packed road) of ``plant_kernel`` for this car: no ride part."""
+        rc = fk.pack_constants(self.dt, self.params.wheelbase, False, False, 0.0, self.bounds,
+                               np.zeros(4), np.zeros(9), np.zeros(2), {})
+        from .road import flat_road
+        return rc, fk.pack_road(flat_road())
 
     def _normal_loads(self):
         return hm.static_loads(self.params)
@@ -656,7 +686,55 @@ class HandlingPlant(_Plant):
         self.wheel_angle = np.pi - np.mod(np.pi - turned, 2.0 * np.pi)   # into (−π, π]
 
     def _advance(self, applied):
+        if self.compiled:
+            dynamics = self.handling._dynamics
+            self._kernel_step(fk.handling_step, applied['torque'], self.steer, self.mu,
+                              self._rc, dynamics._c, dynamics._w, self._n)
+            return
         self._advance_handling(applied['torque'])
+
+    def _kernel_step(self, step, *args):
+        """One compiled step (``plant_kernel``) on the state array; its check's code is kept for
+        :meth:`_verify`."""
+        try:
+            self._code = step(self._s, *args)
+        except (ValueError, OverflowError) as e:   # as HandlingDynamics.step
+            raise DivergenceError(f'the handling state became non-finite ({e})') from None
+        self.distance = float(self._s[fk.S_DISTANCE])
+
+    def _verify(self):
+        if not self.compiled:
+            return super()._verify()
+        if self._code != fk.OK:
+            raise divergence(self._code, self.bounds, self.k, self.dt)
+        self.spun_out, self.reversed = bool(self._n[fk.N_SPUN]), bool(self._n[fk.N_REVERSED])
+
+    def _kernel_model(self):
+        """The plant's part of ``run_kernel.run_steps``' arguments (views of its state), or None
+        for a driver with no compiled form."""
+        if not self.compiled:
+            return None
+        driver, steps = self.driver, self.steps + 1
+        if getattr(driver, 'open_loop', False):
+            profile = driver.steer(np.arange(steps) * self.dt, 0.0, 0.0, 0.0, 0.0)
+            code, profile = rk.DRIVER_PROFILE, np.array(np.broadcast_to(profile, (steps,)), dtype=float)
+            path, path_params = _no_path(), np.zeros(6)
+        elif hasattr(driver, 'path') and hasattr(driver.path, 'kernel_arrays'):
+            code, profile = rk.DRIVER_PURSUIT, np.zeros(0)
+            path, path_params = driver.path.kernel_arrays, driver._kernel_params
+        else:
+            return None
+        dynamics = self.handling._dynamics
+        return (self._KERNEL_MODEL, self._s, self._n, self._rc, dynamics._c, dynamics._w,
+                self._road, np.array([self.dt_ns, 0.0]),
+                np.array([self.brake_torque, self.brake_start_ns], dtype=float), code, profile,
+                path, path_params, rk.friction_array(self.friction, self.params.wheelbase),
+                (np.zeros(1), np.zeros((1, 4)), np.zeros((1, 4)), np.zeros(4)))
+
+    def _from_kernel(self, model, log, row):
+        self.distance = float(self._s[fk.S_DISTANCE])
+        self.steer, self.mu = float(log[_STEER][row]), log[_MU][row].copy()
+        self.spun_out, self.reversed = bool(self._n[fk.N_SPUN]), bool(self._n[fk.N_REVERSED])
 
     def _handling_state(self):
         return self.h
@@ -698,27 +776,15 @@ class FullPlant(HandlingPlant):
         #: roll and pitch moments of the load transfer applied over the last step, N·m
         self.body_moment = np.zeros(2)
         super().reset()
-        #: True: each step is one call of ``plant_kernel.full_step`` (the same numbers)
-        self.compiled = compiled() and self.handling._dynamics.compiled
-        if self.compiled:
-            self._into_kernel_arrays()
 
-    def _into_kernel_arrays(self):
-        """Move the state and the counters into the kernel's two arrays; the attributes become
-        views of them (so what a caller writes into ``x`` or ``h`` is stepped from)."""
-        s, n = np.empty(fk.N_S), np.zeros(fk.N_COUNTS, dtype=np.int64)
-        for name, at, size in (('x', fk.S_X, fk.N_RIDE), ('h', fk.S_H, fk.N_HANDLING),
-                               ('wheel_angle', fk.S_ANGLE, 4), ('road_height', fk.S_ROAD, 4),
-                               ('road_rate', fk.S_RATE, 4), ('tyre_load', fk.S_LOAD, 4),
-                               ('body_moment', fk.S_MOMENT, 2)):
-            s[at:at + size] = getattr(self, name)
-            setattr(self, name, s[at:at + size])
-        s[fk.S_DISTANCE] = self.distance
-        self.liftoffs, self.airborne_steps = n[fk.N_LIFTOFFS:][:4], n[fk.N_AIRBORNE:][:4]
-        self._s, self._n = s, n
-        if not hasattr(self, '_rc'):
-            self._rc = _kernel_constants(self.ride, self.dt, self.bounds, self._transfer)
-            self._road = fk.pack_road(self.road)
+    _KERNEL_FIELDS = HandlingPlant._KERNEL_FIELDS + (
+        ('x', fk.S_X, fk.N_RIDE), ('road_height', fk.S_ROAD, 4), ('road_rate', fk.S_RATE, 4),
+        ('body_moment', fk.S_MOMENT, 2))
+    _KERNEL_MODEL = 1
+
+    def _kernel_constants(self):
+        return (_kernel_constants(self.ride, self.dt, self.bounds, self._transfer),
+                fk.pack_road(self.road))
 
     def _road_at(self, distance, speed):
         heights, slopes = self.road.corner_inputs(distance, self.model.params.wheelbase)
@@ -740,13 +806,8 @@ class FullPlant(HandlingPlant):
     def _advance(self, applied):
         if self.compiled:
             dynamics = self.handling._dynamics
-            try:
-                self._code = fk.full_step(self._s, applied['suspension'], applied['torque'],
-                                          self.steer, self.mu, self._rc, dynamics._c,
-                                          dynamics._w, self._road, self._n)
-            except (ValueError, OverflowError) as e:   # as HandlingDynamics.step
-                raise DivergenceError(f'the handling state became non-finite ({e})') from None
-            self.distance = float(self._s[fk.S_DISTANCE])
+            self._kernel_step(fk.full_step, applied['suspension'], applied['torque'], self.steer,
+                              self.mu, self._rc, dynamics._c, dynamics._w, self._road, self._n)
             return
         a_x, a_y = self.handling.accelerations(self.h, self.steer, self.tyre_load, self.mu)
         coupling = self._transfer @ np.array([a_x, a_y])
@@ -764,39 +825,6 @@ class FullPlant(HandlingPlant):
     def _check(self):
         code = self.ride.check(self.x, self.bounds)
         return code if code != fk.OK else super()._check()
-
-    def _kernel_model(self):
-        """The plant's part of ``run_kernel.run_steps``' arguments (views of its state), or None
-        for a driver with no compiled form."""
-        if not self.compiled:
-            return None
-        driver, steps = self.driver, self.steps + 1
-        if getattr(driver, 'open_loop', False):
-            profile = driver.steer(np.arange(steps) * self.dt, 0.0, 0.0, 0.0, 0.0)
-            code, profile = rk.DRIVER_PROFILE, np.array(np.broadcast_to(profile, (steps,)), dtype=float)
-            path, path_params = _no_path(), np.zeros(6)
-        elif hasattr(driver, 'path') and hasattr(driver.path, 'kernel_arrays'):
-            code, profile = rk.DRIVER_PURSUIT, np.zeros(0)
-            path, path_params = driver.path.kernel_arrays, driver._kernel_params
-        else:
-            return None
-        dynamics = self.handling._dynamics
-        return (1, self._s, self._n, self._rc, dynamics._c, dynamics._w, self._road,
-                np.array([self.dt_ns, 0.0]), np.array([self.brake_torque, self.brake_start_ns], dtype=float),
-                code, profile, path, path_params, rk.friction_array(self.friction, self.params.wheelbase),
-                (np.zeros(1), np.zeros((1, 4)), np.zeros((1, 4)), np.zeros(4)))
-
-    def _from_kernel(self, model, log, row):
-        self.distance = float(self._s[fk.S_DISTANCE])
-        self.steer, self.mu = float(log[_STEER][row]), log[_MU][row].copy()
-        self.spun_out, self.reversed = bool(self._n[fk.N_SPUN]), bool(self._n[fk.N_REVERSED])
-
-    def _verify(self):
-        if not self.compiled:
-            return super()._verify()
-        if self._code != fk.OK:
-            raise divergence(self._code, self.bounds, self.k, self.dt)
-        self.spun_out, self.reversed = bool(self._n[fk.N_SPUN]), bool(self._n[fk.N_REVERSED])
 
 
 _STEER, _MU = _SNAPSHOT_FIELDS.index('steer'), _SNAPSHOT_FIELDS.index('mu')

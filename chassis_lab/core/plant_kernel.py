@@ -65,10 +65,11 @@ OK, NON_FINITE, HEAVE_EXCEEDED, ANGLE_EXCEEDED, SPEED_EXCEEDED, WHEEL_EXCEEDED =
 
 def pack_constants(dt, wheelbase, nonlinear, unilateral, k_t, bounds, static_loads, contact,
                    stop_k, matrices):
-    """The constants array ``rc``: ``matrices`` maps each name of the layout to its matrix
-    (``fractions`` to the contact sub-steps' fractions); a linear car passes zeros for the
-    sub-step matrices and ``fractions`` [0, 1]."""
-    rc = np.zeros(C_FRACTIONS + len(matrices['fractions']))
+    """The constants array ``rc``: ``matrices`` maps names of the layout to their matrices
+    (``fractions`` to the contact sub-steps' fractions); a name left out is zeros (a linear car's
+    sub-step matrices, a handling car's whole ride part)."""
+    fractions = matrices.get('fractions', [0.0, 1.0])
+    rc = np.zeros(C_FRACTIONS + len(fractions))
     rc[C_DT], rc[C_WHEELBASE], rc[C_NONLINEAR], rc[C_UNILATERAL] = dt, wheelbase, nonlinear, unilateral
     rc[C_K_T] = k_t
     rc[C_LIMIT_D:C_LIMIT_WHEEL + 1] = bounds
@@ -76,11 +77,11 @@ def pack_constants(dt, wheelbase, nonlinear, unilateral, k_t, bounds, static_loa
     rc[C_CONTACT:C_CONTACT + 9] = contact
     rc[C_STOP_K:C_STOP_K + 2] = stop_k
     for name, rows, cols in _MATRICES:
-        m = np.asarray(matrices[name], dtype=float)
+        m = np.asarray(matrices.get(name, np.zeros((rows, cols))), dtype=float)
         if m.shape != (rows, cols):
             raise ValueError(f'{name} must be {rows}×{cols}, not {m.shape}')
         rc[_OFFSETS[name]:_OFFSETS[name] + rows * cols] = m.ravel()
-    rc[C_FRACTIONS:] = matrices['fractions']
+    rc[C_FRACTIONS:] = fractions
     return rc
 
 
@@ -165,11 +166,34 @@ def _tyre_loads(s, x, heights, rc):
 
 
 @jit
+def _advance_handling(s, h0, steer, torque, mu, rc, hc, hw):
+    """HandlingPlant._advance_handling: the handling state from ``h0`` over the step on the tyre
+    loads in ``s``, the distance and the wheel angles (trapezoidal); returns the new state."""
+    dt = rc[C_DT]
+    h = np.empty(N_HANDLING)
+    hk._step(h0, steer, torque, s[S_LOAD:S_LOAD + 4], mu, hc, hw, h)
+    s[S_H:S_H + N_HANDLING] = h
+    s[S_DISTANCE] = s[S_DISTANCE] + 0.5 * dt * (np.hypot(h0[0], h0[1]) + np.hypot(h[0], h[1]))
+    for i in range(4):
+        turned = s[S_ANGLE + i] + 0.5 * dt * (h0[3 + i] + h[3 + i])
+        s[S_ANGLE + i] = np.pi - np.mod(np.pi - turned, 2.0 * np.pi)
+    return h
+
+
+@jit
+def handling_step(s, torque, steer, mu, rc, hc, hw, n):
+    """Advance the handling car's state ``s`` (``HandlingPlant``: static tyre loads in ``s``, no
+    ride part) one step with wheel torques ``torque``; as :func:`full_step` otherwise."""
+    _advance_handling(s, s[S_H:S_H + N_HANDLING].copy(), steer, torque, mu, rc, hc, hw)
+    return _verify(s, rc, n)
+
+
+@jit
 def full_step(s, u, torque, steer, mu, rc, hc, hw, road, n):
     """Advance the full car's state ``s`` one step with suspension forces ``u`` and wheel torques
     ``torque`` applied, the steering angle ``steer`` and the friction ``mu`` held; update the
     counters ``n``; return :data:`OK` or the first check that failed."""
-    dt, wheelbase = rc[C_DT], rc[C_WHEELBASE]
+    wheelbase = rc[C_WHEELBASE]
     x0, h0 = s[S_X:S_X + N_RIDE].copy(), s[S_H:S_H + N_HANDLING].copy()
     fz = s[S_LOAD:S_LOAD + 4]
     a_x, a_y = hk._accelerations(h0, steer, fz, mu, hc, hw)
@@ -178,15 +202,8 @@ def full_step(s, u, torque, steer, mu, rc, hc, hw, road, n):
     coupling = np.dot(_matrix(rc, O_TRANSFER, 6, 2), acc)
     s[S_MOMENT], s[S_MOMENT + 1] = coupling[0], coupling[1]
     s0, w0 = s[S_DISTANCE], s[S_ROAD:S_ROAD + 4].copy()
-    # the handling part, the distance and the wheel angles (HandlingPlant._advance_handling)
-    h = np.empty(N_HANDLING)
-    hk._step(h0, steer, torque, fz, mu, hc, hw, h)
-    s[S_H:S_H + N_HANDLING] = h
-    distance = s0 + 0.5 * dt * (np.hypot(h0[0], h0[1]) + np.hypot(h[0], h[1]))
-    s[S_DISTANCE] = distance
-    for i in range(4):
-        turned = s[S_ANGLE + i] + 0.5 * dt * (h0[3 + i] + h[3 + i])
-        s[S_ANGLE + i] = np.pi - np.mod(np.pi - turned, 2.0 * np.pi)
+    h = _advance_handling(s, h0, steer, torque, mu, rc, hc, hw)
+    distance = s[S_DISTANCE]
     heights, slopes = np.empty(4), np.empty(4)
     xs_l, hs_l, sl_l, xs_r, hs_r, sl_r = _tracks(road)
     corner_inputs_at(distance, wheelbase, xs_l, hs_l, sl_l, xs_r, hs_r, sl_r, heights, slopes)

@@ -1,7 +1,7 @@
 """The offline runner's loop, compiled: whole stretches of a run in one call, for runs whose every
 part has a compiled form (``simulate.run`` asks the plant, the plant asks each law).
 
-A ride or full plant qualifies; a law qualifies when it is none at all, zero (the passive
+A ride, handling or full plant qualifies; a law qualifies when it is none at all, zero (the passive
 suspension, no wheel torque) or the limited linear state feedback of the LQR (u = −K x with the
 start-up hold and the force limit of ``controllers.Limited``); observers (the FDD) and the other
 laws do not, and their runs take the step-by-step path. Each step here is what that path does,
@@ -97,7 +97,8 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, model, s, n, rc
     ``log`` (the columns of ``SnapshotLog.columns_to_fill``). Returns (the step reached, its
     check's code): on a failed check the loop stops there, with that snapshot not logged.
     ``laws``, ``gains``, ``law_counts``, ``actuators`` are what ``plant._Plant.run_compiled``
-    packs, ``model`` (0 ride, 1 full) and the rest what the plant's ``_kernel_model`` does."""
+    packs, ``model`` (0 ride, 1 full, 2 handling) and the rest what the plant's ``_kernel_model``
+    does."""
     dt_ns, speed = int(timing[0]), timing[1]
     (steps, stamps, distance_col, speed_col, road_col, rate_col, mu_col, load_col, x_col, u_col,
      h_col, torque_col, steer_col, brake_col, angle_col) = log
@@ -114,7 +115,7 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, model, s, n, rc
         _law_command(laws[0], gains, s[pk.S_X:pk.S_X + pk.N_RIDE], stamp, law_counts, u_cmd,
                      scratch)
         _actuate(u_cmd, u_limit, u_faults, u_starts, u_stuck, u_applied, u_counts, stamp, scratch)
-        if model == 1:
+        if model != 0:
             for c in range(4):
                 t_cmd[c] = 0.0
             if brake[0] > 0.0 and stamp >= brake[1]:
@@ -122,7 +123,10 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, model, s, n, rc
                     t_cmd[c] = 0.0 - brake[0]
             _actuate(t_cmd, t_limit, t_faults, t_starts, t_stuck, t_applied, t_counts, stamp,
                      scratch)
-            code = pk.full_step(s, u_applied, t_applied, steer, mu, rc, hc, hw, road, n)
+            if model == 1:
+                code = pk.full_step(s, u_applied, t_applied, steer, mu, rc, hc, hw, road, n)
+            else:
+                code = pk.handling_step(s, t_applied, steer, mu, rc, hc, hw, n)
         else:
             code = pk.ride_step(s, u_applied, heights[k + 1], distances[k], distances[k + 1], rc,
                                 road, n)
@@ -131,7 +135,7 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, model, s, n, rc
             return k, code
         h = s[pk.S_H:pk.S_H + pk.N_HANDLING]
         distance = s[pk.S_DISTANCE]
-        if model == 1:
+        if model != 0:
             if driver == DRIVER_PURSUIT:
                 (grid, cells, points, seg, length, unit, arc, loop) = path
                 steer = pursuit(h[7], h[8], h[9], h[0], grid, cells, points, seg, length, unit,
@@ -145,16 +149,18 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, model, s, n, rc
             for c in range(4):
                 mu[c] = fixed_mu[c]
         steps[k], stamps[k], distance_col[k] = k, k * dt_ns, distance
-        speed_col[k] = h[0] if model == 1 else speed
+        speed_col[k] = h[0] if model != 0 else speed
         for c in range(4):
             road_col[k, c] = s[pk.S_ROAD + c]
-            rate_col[k, c] = s[pk.S_RATE + c] if model == 1 else rates[k, c]
+            rate_col[k, c] = s[pk.S_RATE + c] if model != 0 else rates[k, c]
             mu_col[k, c] = mu[c]
             load_col[k, c] = s[pk.S_LOAD + c]
-            u_col[k, c] = u_applied[c]
-        for j in range(pk.N_RIDE):
-            x_col[k, j] = s[pk.S_X + j]
-        if model == 1:
+        if model != 2:          # a handling car has no ride state, no suspension
+            for c in range(4):
+                u_col[k, c] = u_applied[c]
+            for j in range(pk.N_RIDE):
+                x_col[k, j] = s[pk.S_X + j]
+        if model != 0:
             for j in range(pk.N_HANDLING):
                 h_col[k, j] = h[j]
             for c in range(4):

@@ -17,8 +17,8 @@ def run(plant, laws=None, progress=None, observers=None, compiled=True):
     ``inputs`` gets that observer's output of the previous step as a keyword argument, as the
     graph delivers it (the yaw controller uses the FDD's verdict for step k−1).
 
-    Where the plant and every law have a compiled form and there are no observers (the ride or
-    full car, passive or under the LQR, no yaw control), the run goes through ``run_kernel``'s
+    Where the plant and every law have a compiled form and there are no observers (any model,
+    passive or under the LQR, no yaw control), the run goes through ``run_kernel``'s
     compiled loop: the same numbers, many times faster. ``compiled=False`` steps in Python all
     the same (the reference the compiled loop is tested against).
 
