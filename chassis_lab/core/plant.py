@@ -160,9 +160,10 @@ class SnapshotLog(Sequence):
         return tuple(self._columns.get(name, np.empty((0, 0))) for name in _SNAPSHOT_FIELDS)
 
     def filled(self, n):
-        """Count the first ``n`` rows as logged (after writing them into :meth:`columns_to_fill`)."""
+        """Count the first ``n`` rows as logged (written into :meth:`columns_to_fill`)."""
         if not self._n <= n <= self._capacity:
-            raise ValueError(f'cannot count {n} rows filled in a log of {self._n} of {self._capacity}')
+            raise ValueError(f'cannot count {n} rows filled in a log of {self._n} rows '
+                             f'of {self._capacity}')
         self._n = n
 
     def __len__(self):
@@ -257,9 +258,9 @@ class RideDynamics:
         front-axle distances s0, s1) and the coupling inputs (or None)."""
         if compiled():
             x_linear = np.empty(2 * N_DOF)
+            c = _NO_COUPLING if coupling is None else _floats(coupling)
             kernels.linear_step(self.linear_matrix, _floats(x), _floats(u), _floats(w0),
-                                _floats(w1), _NO_COUPLING if coupling is None else _floats(coupling),
-                                x_linear)
+                                _floats(w1), c, x_linear)
         else:
             x_linear = self.discrete.step(x, u, w0, w1)
             if coupling is not None:
@@ -571,16 +572,19 @@ class RidePlant(_Plant):
         n[fk.N_AIRBORNE:fk.N_AIRBORNE + 4] = self.airborne_steps
         n[fk.N_OFF:fk.N_OFF + 4] = self._off_ground
         if not hasattr(self, '_rc'):
-            self._rc, self._road = _kernel_constants(self.ride, self.dt, self.bounds), fk.pack_road(self.road)
+            self._rc = _kernel_constants(self.ride, self.dt, self.bounds)
+            self._road = fk.pack_road(self.road)
         fixed_mu = np.full(4, np.nan) if self._mu is None else self._mu
         return (0, s, n, self._rc, np.zeros(1), np.zeros((1, 1)), self._road,
                 np.array([self.dt_ns, self.speed]), np.zeros(2), rk.DRIVER_PROFILE, np.zeros(0),
-                _no_path(), np.zeros(6), rk.friction_array(self.friction, self.model.params.wheelbase),
+                _no_path(), np.zeros(6),
+                rk.friction_array(self.friction, self.model.params.wheelbase),
                 (self._distance, self._road_height, self._road_rate, fixed_mu))
 
     def _from_kernel(self, model, log, row):
         s, n = model[1], model[2]
-        self.x, self.tyre_load = s[fk.S_X:fk.S_X + fk.N_RIDE].copy(), s[fk.S_LOAD:fk.S_LOAD + 4].copy()
+        self.x = s[fk.S_X:fk.S_X + fk.N_RIDE].copy()
+        self.tyre_load = s[fk.S_LOAD:fk.S_LOAD + 4].copy()
         self.liftoffs = n[fk.N_LIFTOFFS:fk.N_LIFTOFFS + 4].copy()
         self.airborne_steps = n[fk.N_AIRBORNE:fk.N_AIRBORNE + 4].copy()
         self._off_ground = n[fk.N_OFF:fk.N_OFF + 4].astype(bool)
@@ -717,7 +721,8 @@ class HandlingPlant(_Plant):
         driver, steps = self.driver, self.steps + 1
         if getattr(driver, 'open_loop', False):
             profile = driver.steer(np.arange(steps) * self.dt, 0.0, 0.0, 0.0, 0.0)
-            code, profile = rk.DRIVER_PROFILE, np.array(np.broadcast_to(profile, (steps,)), dtype=float)
+            profile = np.array(np.broadcast_to(profile, (steps,)), dtype=float)
+            code = rk.DRIVER_PROFILE
             path, path_params = _no_path(), np.zeros(6)
         elif hasattr(driver, 'path') and hasattr(driver.path, 'kernel_arrays'):
             code, profile = rk.DRIVER_PURSUIT, np.zeros(0)

@@ -1,16 +1,20 @@
-"""One step of the full car, compiled: what ``plant.FullPlant`` does between taking the applied
-actuator values and asking the driver and the road for the next instant, and the checks after.
+"""One step of a car, compiled: what ``plant.FullPlant`` (:func:`full_step`) or
+``plant.HandlingPlant`` (:func:`handling_step`) does between taking the applied actuator values
+and asking the driver and the road for the next instant, and the checks after; and the ride
+car's step (:func:`ride_step`) for the compiled run (``run_kernel``).
 
 In Python the step is some twenty calls, each with its own small arrays (about 80 µs); here it is
 one call of a few microseconds. The plant's state lives in one float array ``s`` (layout below),
 of which the plant's ``x``, ``h``, ``wheel_angle``, ``road_height``, ``road_rate``,
 ``tyre_load`` and ``body_moment`` are views, and its counters in one int array.
 
-The kernel repeats the reference (``FullPlant._advance`` with ``RideDynamics.step`` and
-``HandlingDynamics.step``, then ``_Plant._verify``) operation for operation, in the same order,
+Each kernel repeats its reference (``FullPlant._advance`` with ``RideDynamics.step`` and
+``HandlingDynamics.step``, ``HandlingPlant._advance``, ``RidePlant._advance``, then
+``_Plant._verify``) operation for operation, in the same order,
 through the same compiled pieces (:mod:`.handling_kernel`, :mod:`.kernels`: the linear step's
 products in a fixed order, the contact sub-steps' through np.dot), so the numbers are the same to
-the bit (tested over whole runs). A diverged state is a return code; the plant raises the error with its text.
+the bit (tested over whole runs). A diverged state is a return code; the plant raises the error
+with its text.
 """
 import math
 
@@ -70,7 +74,8 @@ def pack_constants(dt, wheelbase, nonlinear, unilateral, k_t, bounds, static_loa
     sub-step matrices, a handling car's whole ride part)."""
     fractions = matrices.get('fractions', [0.0, 1.0])
     rc = np.zeros(C_FRACTIONS + len(fractions))
-    rc[C_DT], rc[C_WHEELBASE], rc[C_NONLINEAR], rc[C_UNILATERAL] = dt, wheelbase, nonlinear, unilateral
+    rc[C_DT], rc[C_WHEELBASE] = dt, wheelbase
+    rc[C_NONLINEAR], rc[C_UNILATERAL] = nonlinear, unilateral
     rc[C_K_T] = k_t
     rc[C_LIMIT_D:C_LIMIT_WHEEL + 1] = bounds
     rc[C_STATIC:C_STATIC + 4] = static_loads
@@ -89,7 +94,8 @@ def pack_road(road):
     """The road's two tracks as one array: [n_left, n_right, s_left, h_left, slopes_left,
     s_right, h_right, slopes_right] (``kernels.corner_inputs_at``'s arguments)."""
     (xs_l, xs_r), (hs_l, hs_r), (sl_l, sl_r) = road.s, road.h, road._slopes
-    return np.concatenate([[len(xs_l), len(xs_r)], xs_l, hs_l, sl_l, xs_r, hs_r, sl_r]).astype(float)
+    parts = [[len(xs_l), len(xs_r)], xs_l, hs_l, sl_l, xs_r, hs_r, sl_r]
+    return np.concatenate(parts).astype(float)
 
 
 _NO_COUPLING = np.zeros(0)

@@ -1,17 +1,17 @@
 """The offline runner's loop, compiled: whole stretches of a run in one call, for runs whose every
 part has a compiled form (``simulate.run`` asks the plant, the plant asks each law).
 
-A ride, handling or full plant qualifies; a law qualifies when it is none at all, zero (the passive
-suspension, no wheel torque) or the limited linear state feedback of the LQR (u = −K x with the
-start-up hold and the force limit of ``controllers.Limited``); observers (the FDD) and the other
-laws do not, and their runs take the step-by-step path. Each step here is what that path does,
+Every plant qualifies (ride, handling, full). A law qualifies when it is none at all, zero (the
+passive suspension, no wheel torque) or the limited linear state feedback of the LQR (u = −K x
+with the start-up hold and the force limit of ``controllers.Limited``); observers (the FDD) and
+the other laws do not, and their runs take the step-by-step path. Each step here is what that path does,
 in its order and with the same compiled pieces: the law's command from snapshot k, the driver's
 brake, the actuators' clipping and faults (``faults.Actuators.apply``), the plant's step
 (``plant_kernel``), then the driver and the friction at the new instant and snapshot k+1 written
 into the run's log. The numbers are the same to the bit (tested, scenario by scenario).
 
 This is what makes the offline runner fast enough for sweeps: about a microsecond a step for the
-ride car and LQR, a few for the full car, instead of tens in Python.
+ride car and LQR, four for the handling car, ten for the full car, instead of tens in Python.
 """
 import numpy as np
 
