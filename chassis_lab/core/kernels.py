@@ -20,7 +20,9 @@ rounding and leaves the rest to the reference.
   machine, within a few units in the last place of BLAS's (tested), at a tenth of the cost of a
   library call on these small matrices. Every compiled path (the plant step in Python, the
   node, the full-car kernel, the compiled run) uses them, so they agree with one another to the
-  bit; only the numpy path (no numba, or ``CHASSIS_LAB_NO_NUMBA=1``) differs in the last place;
+  bit; only the numpy path (no numba, or ``CHASSIS_LAB_NO_NUMBA=1``) differs, by rounding
+  (a few units in the last place per product; over a whole run up to about 20 of a state's
+  range);
 - :func:`corner_inputs_at`: ``road.Road.corner_inputs`` at one distance;
 - :func:`clear_of_contact`: True when no contact force of ``ride.RideModel.contact_forces``
   can act, with a margin far above rounding;
