@@ -97,6 +97,31 @@ def test_a_diverging_run_fails_as_stepping_does():
     assert texts[0] == texts[1]
 
 
+@pytest.mark.parametrize('name', ['full_iso3888_rough_80kmh', 'dry_lane_change_30ms'])
+def test_a_step_that_raises_inside_the_compiled_loop_fails_as_stepping_does(name):
+    """A non-finite handling state makes the RK4 step raise (no sub-step count): the compiled
+    run says what stepping says and leaves the plant and its log at the step that failed."""
+    from chassis_lab.core import handling as hm
+    outcomes = []
+    for compiled in (True, False):
+        scenario = Scenario(SCENARIOS / f'{name}.yaml', ['duration=1'])
+        plant, laws, _ = offline_setup(scenario, 'none')
+        plant.reset()
+        log = simulate.SnapshotLog(plant.steps + 1)
+        log.append(plant.snapshot())
+        for _ in range(20):
+            plant.step({})
+            log.append(plant.snapshot())
+        plant.h[hm.VX] = np.nan
+        with pytest.raises(DivergenceError, match='non-finite') as caught:
+            if compiled:
+                plant.run_compiled(laws, log)
+            else:
+                plant.step({})
+        outcomes.append((str(caught.value), plant.k, len(log)))
+    assert outcomes[0] == outcomes[1] and outcomes[0][1:] == (20, 21)
+
+
 def test_a_law_without_a_compiled_form_or_an_observer_takes_the_python_path():
     scenario = Scenario(SCENARIOS / 'bump_80kmh.yaml', ['duration=0.2'])
     plant, laws, _ = offline_setup(scenario, 'skyhook')

@@ -443,19 +443,22 @@ class _Plant:
         actuators = sum((arrays[kind] for kind in kinds), ())
         log = snapshots.columns_to_fill(self.steps + 1)
         k, reached = self.k, fk.OK
+        row = k               # the last snapshot logged
         try:
             while k < self.steps and reached == fk.OK:
                 k_end = min(self.steps, (k // 1000 + 1) * 1000)
                 k, reached = rk.run_steps(k, k_end, law, gain, law_counts, actuators, log, *model)
-                if reached == fk.OK:
-                    snapshots.filled(k + 1)
-                    if progress is not None and k % 1000 == 0:
-                        progress(k, self.steps)
-        except (ValueError, OverflowError) as e:    # as HandlingDynamics.step
+                row = k if reached == fk.OK else k - 1
+                snapshots.filled(row + 1)
+                if reached == fk.OK and progress is not None and k % 1000 == 0:
+                    progress(k, self.steps)
+        except (ValueError, OverflowError) as e:    # as HandlingDynamics.step: the step from
+            k = row = int(model[2][fk.N_STEP])      # snapshot k failed, and k stays
+            snapshots.filled(row + 1)
             raise DivergenceError(f'the handling state became non-finite ({e})') from None
         finally:
             self.k = k
-            self._from_kernel(model, log, k if reached == fk.OK else k - 1)
+            self._from_kernel(model, log, row)
             for kind in kinds:
                 if kind in self.actuators:
                     self.actuators[kind].from_kernel(*arrays[kind][3:])

@@ -41,7 +41,8 @@ N_S = S_MOMENT + 2
 # --- the counters ``n`` (int64) ---------------------------------------------------------------
 N_LIFTOFFS, N_AIRBORNE, N_OFF = 0, 4, 8     #: per wheel: lift-offs, steps off, off now (0/1)
 N_SPUN, N_REVERSED = 12, 13                 #: 1 once the car spun out / moved backwards
-N_COUNTS = 14
+N_STEP = 14                                 #: the step the compiled run is taking
+N_COUNTS = 15
 
 # --- the constants ``rc`` ---------------------------------------------------------------------
 # scalars first, then the matrices, row-major, at the offsets below

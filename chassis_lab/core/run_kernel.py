@@ -111,6 +111,7 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, model, s, n, rc
     steer = steer_col[k]
     u_cmd, t_cmd, scratch = np.empty(4), np.empty(4), np.empty(4)
     while k < k_end:
+        n[pk.N_STEP] = k            # where an exception from the step leaves the run
         stamp = k * dt_ns
         _law_command(laws[0], gains, s[pk.S_X:pk.S_X + pk.N_RIDE], stamp, law_counts, u_cmd,
                      scratch)
