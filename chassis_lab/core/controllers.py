@@ -70,6 +70,8 @@ class StateFeedback:
     def __init__(self, K):
         self.K = np.asarray(K)
         self._gain = np.ascontiguousarray(-self.K, dtype=float)
+        if compiled():      # load (or compile) it now, not at a real-time run's first state
+            matvec(self._gain, np.zeros(self._gain.shape[1]))
 
     def command(self, snapshot):
         if compiled():      # each row summed in a fixed order, as the plant's step (kernels.matvec)

@@ -228,6 +228,10 @@ class RideDynamics:
         #: [Φ Γ_u Γ_0 Γ_1 Γ_c] side by side, for the compiled linear step (kernels.linear_step)
         self.linear_matrix = np.hstack([d.Phi, d.Gu, d.G0, d.G1,
                                         self.coupling if coupled else np.zeros((2 * N_DOF, 6))])
+        if compiled():      # load (or compile) it now, not in a real-time run's first step
+            zero = np.zeros(4)
+            kernels.linear_step(self.linear_matrix, np.zeros(2 * N_DOF), zero, zero, zero,
+                                _NO_COUPLING, np.empty(2 * N_DOF))
         if model.options.nonlinear:
             n = model.options.contact_substeps
             self._sub = discretize(model.A, model.B, model.F, dt / n)
@@ -641,6 +645,18 @@ class HandlingPlant(_Plant):
         self._s, self._n = s, n
         if not hasattr(self, '_rc'):
             self._rc, self._road = self._kernel_constants()
+            self._kernel_step_on_copies()
+
+    def _kernel_step_on_copies(self):
+        """One compiled step on copies of the state: numba loads (or compiles) the kernel now,
+        not in a real-time run's first step."""
+        dynamics = self.handling._dynamics
+        zero = np.zeros(4)
+        args = (zero, self.steer, self.mu, self._rc, dynamics._c, dynamics._w.copy())
+        if self._KERNEL_MODEL == 1:
+            fk.full_step(self._s.copy(), zero, *args, self._road, self._n.copy())
+        else:
+            fk.handling_step(self._s.copy(), *args, self._n.copy())
 
     def _kernel_constants(self):
         """(constants, packed road) of ``plant_kernel`` for this car: no ride part."""
