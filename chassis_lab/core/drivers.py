@@ -330,10 +330,12 @@ class PurePursuit:
     params: PurePursuitParams
 
     @cached_property
-    def _kernel_params(self):
+    def kernel_arrays(self):
+        """The driver for ``kernels.pursuit``: (path arrays, see :attr:`Path.kernel_arrays`;
+        parameters: rear axle m, look-ahead m, gain s, wheelbase m, steering limit rad, cell m)."""
         p = self.params
-        return np.array([p.rear_axle, p.lookahead, p.lookahead_gain, p.wheelbase, p.steer_limit,
-                         GRID_CELL])
+        return self.path.kernel_arrays, np.array([p.rear_axle, p.lookahead, p.lookahead_gain,
+                                                  p.wheelbase, p.steer_limit, GRID_CELL])
 
     def lookahead(self, v):
         """Look-ahead distance along the path at speed v, m."""
@@ -348,8 +350,8 @@ class PurePursuit:
 
     def steer(self, t, X, Y, psi, v):
         if compiled():      # one compiled call (kernels.pursuit, the same numbers)
-            return kernels.pursuit(float(X), float(Y), float(psi), float(v),
-                                   *self.path.kernel_arrays, self._kernel_params)
+            path, params = self.kernel_arrays
+            return kernels.pursuit(float(X), float(Y), float(psi), float(v), *path, params)
         goal, rear = self.goal(X, Y, psi, v)
         dx, dy = goal - rear
         distance = math.hypot(dx, dy)

@@ -49,6 +49,7 @@ from . import plant_kernel as fk
 from . import handling as hm
 from . import kernels
 from . import run_kernel as rk
+from .faults import Actuators
 from .handling_kernel import handling_dynamics
 from .jit import enabled as compiled
 from .linsys import discretize
@@ -204,9 +205,6 @@ class SnapshotLog(Sequence):
         return sum(c.nbytes for c in self._columns.values()) if self._columns else 0
 
 
-_NO_COUPLING = np.zeros(0)
-
-
 def _floats(a):
     """``a`` as a contiguous float64 array (itself when it is one)."""
     return np.ascontiguousarray(a, dtype=float)
@@ -231,7 +229,7 @@ class RideDynamics:
         if compiled():      # load (or compile) it now, not in a real-time run's first step
             zero = np.zeros(4)
             kernels.linear_step(self.linear_matrix, np.zeros(2 * N_DOF), zero, zero, zero,
-                                _NO_COUPLING, np.empty(2 * N_DOF))
+                                fk.NO_COUPLING, np.empty(2 * N_DOF))
         if model.options.nonlinear:
             n = model.options.contact_substeps
             self._sub = discretize(model.A, model.B, model.F, dt / n)
@@ -262,7 +260,7 @@ class RideDynamics:
         front-axle distances s0, s1) and the coupling inputs (or None)."""
         if compiled():
             x_linear = np.empty(2 * N_DOF)
-            c = _NO_COUPLING if coupling is None else _floats(coupling)
+            c = fk.NO_COUPLING if coupling is None else _floats(coupling)
             kernels.linear_step(self.linear_matrix, _floats(x), _floats(u), _floats(w0),
                                 _floats(w1), c, x_linear)
         else:
@@ -441,9 +439,9 @@ class _Plant:
         gain = np.zeros((4, fk.N_RIDE)) if gain is None else gain
         law_counts = np.zeros(1, dtype=np.int64)
         kinds = ('suspension', 'torque')
-        arrays = {kind: (self.actuators[kind].kernel_arrays() if kind in self.actuators else
-                         (1.0, np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros((2, 4)),
-                          np.zeros(4), np.zeros(2, dtype=np.int64))) for kind in kinds}
+        # a kind the model lacks: idle actuators of that kind, which the loop does not use
+        arrays = {kind: self.actuators.get(kind, Actuators(kind, 1.0)).kernel_arrays()
+                  for kind in kinds}
         actuators = sum((arrays[kind] for kind in kinds), ())
         log = snapshots.columns_to_fill(self.steps + 1)
         k, reached = self.k, fk.OK
@@ -650,13 +648,15 @@ class HandlingPlant(_Plant):
     def _kernel_step_on_copies(self):
         """One compiled step on copies of the state: numba loads (or compiles) the kernel now,
         not in a real-time run's first step."""
-        dynamics = self.handling._dynamics
         zero = np.zeros(4)
-        args = (zero, self.steer, self.mu, self._rc, dynamics._c, dynamics._w.copy())
-        if self._KERNEL_MODEL == 1:
-            fk.full_step(self._s.copy(), zero, *args, self._road, self._n.copy())
-        else:
-            fk.handling_step(self._s.copy(), *args, self._n.copy())
+        self._step_kernel(self._s.copy(), self._n.copy(), self.handling._dynamics._w.copy(),
+                          {'suspension': zero, 'torque': zero})
+
+    def _step_kernel(self, s, n, work, applied):
+        """``plant_kernel``'s step of this car on state ``s``, counters ``n`` and the handling
+        kernel's work array ``work``; returns its check's code."""
+        return fk.handling_step(s, applied['torque'], self.steer, self.mu, self._rc,
+                                self.handling._dynamics._c, work, n)
 
     def _kernel_constants(self):
         """(constants, packed road) of ``plant_kernel`` for this car: no ride part."""
@@ -709,27 +709,27 @@ class HandlingPlant(_Plant):
         self.wheel_angle = np.pi - np.mod(np.pi - turned, 2.0 * np.pi)   # into (−π, π]
 
     def _advance(self, applied):
-        if self.compiled:
-            dynamics = self.handling._dynamics
-            self._kernel_step(fk.handling_step, applied['torque'], self.steer, self.mu,
-                              self._rc, dynamics._c, dynamics._w, self._n)
+        if not self.compiled:
+            self._advance_python(applied)
             return
-        self._advance_handling(applied['torque'])
-
-    def _kernel_step(self, step, *args):
-        """One compiled step (``plant_kernel``) on the state array; its check's code is kept for
-        :meth:`_verify`."""
-        try:
-            self._code = step(self._s, *args)
+        try:        # one compiled step; its check's code is kept for _verify
+            self._code = self._step_kernel(self._s, self._n, self.handling._dynamics._w, applied)
         except (ValueError, OverflowError) as e:   # as HandlingDynamics.step
             raise DivergenceError(f'the handling state became non-finite ({e})') from None
         self.distance = float(self._s[fk.S_DISTANCE])
+
+    def _advance_python(self, applied):
+        self._advance_handling(applied['torque'])
 
     def _verify(self):
         if not self.compiled:
             return super()._verify()
         if self._code != fk.OK:
             raise divergence(self._code, self.bounds, self.k, self.dt)
+        self._read_flags()
+
+    def _read_flags(self):
+        """The spin-out and reversing flags from the kernel's counters."""
         self.spun_out, self.reversed = bool(self._n[fk.N_SPUN]), bool(self._n[fk.N_REVERSED])
 
     def _kernel_model(self):
@@ -743,9 +743,9 @@ class HandlingPlant(_Plant):
             profile = np.array(np.broadcast_to(profile, (steps,)), dtype=float)
             code = rk.DRIVER_PROFILE
             path, path_params = _no_path(), np.zeros(6)
-        elif hasattr(driver, 'path') and hasattr(driver.path, 'kernel_arrays'):
+        elif hasattr(driver, 'kernel_arrays'):
             code, profile = rk.DRIVER_PURSUIT, np.zeros(0)
-            path, path_params = driver.path.kernel_arrays, driver._kernel_params
+            path, path_params = driver.kernel_arrays
         else:
             return None
         dynamics = self.handling._dynamics
@@ -758,7 +758,7 @@ class HandlingPlant(_Plant):
     def _from_kernel(self, model, log, row):
         self.distance = float(self._s[fk.S_DISTANCE])
         self.steer, self.mu = float(log[_STEER][row]), log[_MU][row].copy()
-        self.spun_out, self.reversed = bool(self._n[fk.N_SPUN]), bool(self._n[fk.N_REVERSED])
+        self._read_flags()
 
     def _handling_state(self):
         return self.h
@@ -827,12 +827,11 @@ class FullPlant(HandlingPlant):
         snap.x, snap.u = self.x.copy(), self.u.copy()
         return snap
 
-    def _advance(self, applied):
-        if self.compiled:
-            dynamics = self.handling._dynamics
-            self._kernel_step(fk.full_step, applied['suspension'], applied['torque'], self.steer,
-                              self.mu, self._rc, dynamics._c, dynamics._w, self._road, self._n)
-            return
+    def _step_kernel(self, s, n, work, applied):
+        return fk.full_step(s, applied['suspension'], applied['torque'], self.steer, self.mu,
+                            self._rc, self.handling._dynamics._c, work, self._road, n)
+
+    def _advance_python(self, applied):
         a_x, a_y = self.handling.accelerations(self.h, self.steer, self.tyre_load, self.mu)
         coupling = self._transfer @ np.array([a_x, a_y])
         self.body_moment = coupling[:2]
@@ -864,19 +863,19 @@ def _kernel_constants(ride, dt, bounds, transfer=None):
     """``plant_kernel``'s constants of a :class:`RideDynamics` (and the full car's load-transfer
     matrix; zeros for a ride car, whose step has no coupling inputs)."""
     model = ride.model
-    linear = not model.options.nonlinear
-    sub = ride.discrete if linear else ride._sub
-    no_coupling = np.zeros((fk.N_RIDE, 6))
-    coupling = ride.coupling if ride.coupling is not None else no_coupling
-    matrices = dict(linear=ride.linear_matrix,
-                    transfer=np.zeros((6, 2)) if transfer is None else transfer,
-                    geometry=model.G, sub_phi=sub.Phi, sub_gu=sub.Gu, sub_g0=sub.G0, sub_g1=sub.G1,
-                    sub_gc=coupling if linear or ride._sub_coupling is None else ride._sub_coupling,
-                    sub_wheel=np.zeros((fk.N_RIDE, 4)) if linear else ride._sub_wheel,
-                    fractions=[0.0, 1.0] if linear else ride._sub_fractions)
-    contact = np.zeros(9) if linear else ride._contact
-    stop_k = np.zeros(2) if linear else ride._stop_k
-    return fk.pack_constants(dt, model.params.wheelbase, not linear,
+    nonlinear = model.options.nonlinear
+    matrices = dict(linear=ride.linear_matrix, geometry=model.G)
+    if transfer is not None:
+        matrices['transfer'] = transfer
+    contact, stop_k = np.zeros(9), np.zeros(2)
+    if nonlinear:       # the contact sub-steps (a linear car never takes them)
+        sub = ride._sub
+        matrices.update(sub_phi=sub.Phi, sub_gu=sub.Gu, sub_g0=sub.G0, sub_g1=sub.G1,
+                        sub_wheel=ride._sub_wheel, fractions=ride._sub_fractions)
+        if ride._sub_coupling is not None:
+            matrices['sub_gc'] = ride._sub_coupling
+        contact, stop_k = ride._contact, ride._stop_k
+    return fk.pack_constants(dt, model.params.wheelbase, nonlinear,
                              model.options.tyre_contact == 'unilateral', model.params.k_t, bounds,
                              model.static_wheel_loads(), contact, stop_k, matrices)
 

@@ -99,7 +99,8 @@ def pack_road(road):
     return np.concatenate(parts).astype(float)
 
 
-_NO_COUPLING = np.zeros(0)
+#: the coupling inputs of a car without them (a ride car)
+NO_COUPLING = np.zeros(0)
 
 
 @jit
@@ -156,7 +157,7 @@ def ride_step(s, u, w1, s0, s1, rc, road, n):
     """Advance the ride car's state ``s`` (``RidePlant``: no handling part, the road ``w1`` and
     the distance ``s1`` at the step's end given, those at its start in ``s`` and ``s0``) one step
     with forces ``u``; as :func:`full_step` otherwise."""
-    x = _ride_step(s[S_X:S_X + N_RIDE], u, s[S_ROAD:S_ROAD + 4], w1, s0, s1, _NO_COUPLING, rc,
+    x = _ride_step(s[S_X:S_X + N_RIDE], u, s[S_ROAD:S_ROAD + 4], w1, s0, s1, NO_COUPLING, rc,
                    road)      # (reads its inputs, returns a new array)
     s[S_X:S_X + N_RIDE] = x
     s[S_ROAD:S_ROAD + 4] = w1
