@@ -313,19 +313,18 @@ def _read_records(rec, path, data, size, bag_offers, alone):
     lines = []
     cut_only = ended == 'the file ends inside a record' and len(skipped) == 1 and not lost_chunks
     rec.damaged = rec.damaged or bool(lost_chunks or (skipped and not cut_only))
+    recovered = f'recovered {kept} messages in {_plural(chunks, "complete chunk")}'
     if cut_only:
         lines.append(f'cut short (its recorder was killed, or the copy is incomplete): the last '
-                     f'{size - skipped[0]} bytes are not a complete record; recovered '
-                     f'{kept} messages in {_plural(chunks, "complete chunk")}')
+                     f'{size - skipped[0]} bytes are not a complete record; {recovered}')
     elif skipped:
         where = ', '.join(map(str, skipped[:3])) + (' …' if len(skipped) > 3 else '')
         lines.append(f'damaged: no readable record at byte {where} ('
                      + (f'{ended}; what followed is lost' if ended not in ('footer', 'no footer')
                         else 'reading went on at the next intact chunk')
-                     + f'); recovered {kept} messages in {_plural(chunks, "complete chunk")}')
+                     + f'); {recovered}')
     elif ended == 'no footer':
-        lines.append(f'ends without a footer; recovered {kept} messages in '
-                     f'{_plural(chunks, "complete chunk")}')
+        lines.append(f'ends without a footer; {recovered}')
     if lost_chunks:
         lines.append(f'damaged: {_plural(lost_chunks, "chunk")} failed the CRC check and '
                      + ('was skipped with its messages' if lost_chunks == 1
