@@ -51,6 +51,7 @@ N_CONST = MF + 2 * N_MF
 T_BX, T_EX, T_SX, T_BY, T_EY, T_SY, T_KP, T_AP, T_CK, T_CA = range(10)
 W_X, W_XS, W_K1, W_K2, W_K3, W_K4 = range(4, 10)
 W_FX, W_FY, W_FXB, W_FYB, W_DENOM, W_HELD = range(10, 16)
+_FORCE_ROWS = (W_FX, W_FY, W_FXB, W_FYB)
 N_WORK = 16
 
 
@@ -182,28 +183,46 @@ def _tyre_fx_fy(kappa, alpha, w, i, c):
 def _tyre_forces(x, cos_s, sin_s, c, w):
     """handling.tyre_state's forces at ``x``: wheel frame into rows W_FX, W_FY of ``w``, body
     frame into W_FXB, W_FYB (columns 0..3)."""
+    v_cg = math.copysign(_py_hypot(x[0], x[1]), x[0])
+    for i in range(4):
+        _wheel_forces(x, cos_s, sin_s, c, w, i, v_cg)
+
+
+@_jit
+def _wheel_forces(x, cos_s, sin_s, c, w, i, v_cg):
+    """:func:`_tyre_forces` of wheel ``i`` alone (``v_cg``: the signed speed of the CG)."""
     vx, vy, r = x[0], x[1], x[2]
     floor, R_w = c[FLOOR], c[R_W]
     thesis = c[KIN] == 0.0
-    v_cg = math.copysign(_py_hypot(vx, vy), vx)
+    front = i < 2
+    pos_x = c[L_F] if front else -c[L_R]
+    pos_y = c[L_S] if i % 2 == 0 else -c[L_S]
+    cos_d = cos_s if front else 1.0          # cos(0), sin(0) of the rear wheels
+    sin_d = sin_s if front else 0.0
+    body_x = vx if thesis else vx - pos_y * r
+    body_y = vy + pos_x * r
+    along = body_x * cos_d + body_y * sin_d
+    across = -body_x * sin_d + body_y * cos_d
+    rolling = v_cg if thesis else along
+    alpha = -math.atan(across / _maximum(along, floor))
+    roll = R_w * _maximum(x[3 + i], 0.0)
+    kappa = (roll - rolling) / _maximum(_maximum(abs(rolling), abs(roll)), floor)
+    f_x, f_y = _tyre_fx_fy(kappa, alpha, w, i, c)
+    w[W_FX, i], w[W_FY, i] = f_x, f_y
+    w[W_FXB, i] = f_x * cos_d - f_y * sin_d
+    w[W_FYB, i] = f_x * sin_d + f_y * cos_d
+
+
+@_jit
+def _yaw_acc_of_forces(c, w):
+    """The yaw acceleration of the body-frame tyre forces in ``w``, their moments summed from
+    0.0 left to right."""
+    sm = 0.0
     for i in range(4):
-        front = i < 2
-        pos_x = c[L_F] if front else -c[L_R]
+        pos_x = c[L_F] if i < 2 else -c[L_R]
         pos_y = c[L_S] if i % 2 == 0 else -c[L_S]
-        cos_d = cos_s if front else 1.0          # cos(0), sin(0) of the rear wheels
-        sin_d = sin_s if front else 0.0
-        body_x = vx if thesis else vx - pos_y * r
-        body_y = vy + pos_x * r
-        along = body_x * cos_d + body_y * sin_d
-        across = -body_x * sin_d + body_y * cos_d
-        rolling = v_cg if thesis else along
-        alpha = -math.atan(across / _maximum(along, floor))
-        roll = R_w * _maximum(x[3 + i], 0.0)
-        kappa = (roll - rolling) / _maximum(_maximum(abs(rolling), abs(roll)), floor)
-        f_x, f_y = _tyre_fx_fy(kappa, alpha, w, i, c)
-        w[W_FX, i], w[W_FY, i] = f_x, f_y
-        w[W_FXB, i] = f_x * cos_d - f_y * sin_d
-        w[W_FYB, i] = f_x * sin_d + f_y * cos_d
+        sm += pos_x * w[W_FYB, i] - pos_y * w[W_FXB, i]
+    return sm / c[I_Z]
 
 
 @_jit
@@ -211,16 +230,13 @@ def _derivatives(x, cos_s, sin_s, torque, c, w, dx):
     """handling.derivatives into ``dx``."""
     _tyre_forces(x, cos_s, sin_s, c, w)
     vx, vy, r, psi = x[0], x[1], x[2], x[9]
-    sx, sy, sm = 0.0, 0.0, 0.0               # np.sum of four: from 0.0, left to right
+    sx, sy = 0.0, 0.0                        # np.sum of four: from 0.0, left to right
     for i in range(4):
-        pos_x = c[L_F] if i < 2 else -c[L_R]
-        pos_y = c[L_S] if i % 2 == 0 else -c[L_S]
         sx += w[W_FXB, i]
         sy += w[W_FYB, i]
-        sm += pos_x * w[W_FYB, i] - pos_y * w[W_FXB, i]
     dx[0] = sx / c[M] + r * vy
     dx[1] = sy / c[M] - r * vx
-    dx[2] = sm / c[I_Z]
+    dx[2] = _yaw_acc_of_forces(c, w)
     for i in range(4):
         dx[3 + i] = (torque[i] - c[R_W] * w[W_FX, i]) / c[I_W]
     cp, sp = math.cos(psi), math.sin(psi)
@@ -358,24 +374,54 @@ def _yaw_terms(x, steer, steer_rate, fz, mu, c, w, g):
     cos_s, sin_s = math.cos(steer), math.sin(steer)
     _derivatives(x, cos_s, sin_s, zero, c, w, drift)
     gamma_dot = drift[2]
+    # The differences in the steering (the front tyres' forces) and in one wheel's speed (its
+    # tyre's) work out only those wheels again, the others' forces in ``w`` being those at x:
+    # the sums are the same numbers as from all four worked out again.
+    v_cg = math.copysign(_py_hypot(x[0], x[1]), x[0])
+    base = np.empty((4, 4))
+    for r in range(4):
+        for i in range(4):
+            base[r, i] = w[_FORCE_ROWS[r], i]
+    up = _yaw_acc_moved(x, math.cos(steer + h_d), math.sin(steer + h_d), c, w, 0, 2, v_cg)
+    down = _yaw_acc_moved(x, math.cos(steer - h_d), math.sin(steer - h_d), c, w, 0, 2, v_cg)
+    steering = (up - down) / (2.0 * h_d) * steer_rate
+    for i in range(2):
+        _restore_forces(w, base, i)
+    for j in range(10):
+        xs[j] = x[j]
+    for i in range(4):
+        h = h_w * _maximum(1.0, abs(x[3 + i]))
+        xs[3 + i] = x[3 + i] + h
+        up = _yaw_acc_moved(xs, cos_s, sin_s, c, w, i, i + 1, v_cg)
+        xs[3 + i] = x[3 + i] - h
+        down = _yaw_acc_moved(xs, cos_s, sin_s, c, w, i, i + 1, v_cg)
+        xs[3 + i] = x[3 + i]
+        _restore_forces(w, base, i)
+        g[i] = (up - down) / (2.0 * h) / c[I_W]
     for j in range(10):
         xs[j] = x[j] + h_t * drift[j]
     up = _yaw_acc(xs, cos_s, sin_s, c, w, zero, tmp)
     for j in range(10):
         xs[j] = x[j] - h_t * drift[j]
     phi = (up - _yaw_acc(xs, cos_s, sin_s, c, w, zero, tmp)) / (2.0 * h_t)
-    up = _yaw_acc(x, math.cos(steer + h_d), math.sin(steer + h_d), c, w, zero, tmp)
-    down = _yaw_acc(x, math.cos(steer - h_d), math.sin(steer - h_d), c, w, zero, tmp)
-    phi += (up - down) / (2.0 * h_d) * steer_rate
-    for i in range(4):
-        h = h_w * _maximum(1.0, abs(x[3 + i]))
-        for j in range(10):
-            xs[j] = x[j]
-        xs[3 + i] = x[3 + i] + h
-        up = _yaw_acc(xs, cos_s, sin_s, c, w, zero, tmp)
-        xs[3 + i] = x[3 + i] - h
-        g[i] = (up - _yaw_acc(xs, cos_s, sin_s, c, w, zero, tmp)) / (2.0 * h) / c[I_W]
+    phi += steering
     return gamma_dot, phi
+
+
+@_jit
+def _restore_forces(w, base, i):
+    """Wheel ``i``'s forces in ``w`` back to those saved in ``base``."""
+    for r in range(4):
+        w[_FORCE_ROWS[r], i] = base[r, i]
+
+
+@_jit
+def _yaw_acc_moved(x, cos_s, sin_s, c, w, first, end, v_cg):
+    """The yaw acceleration with wheels first…end−1 worked out again at ``x`` and the steering
+    (cos, sin), the others' forces as they are in ``w``."""
+    for i in range(first, end):
+        _wheel_forces(x, cos_s, sin_s, c, w, i, v_cg)
+    return _yaw_acc_of_forces(c, w)
 
 
 @_jit
