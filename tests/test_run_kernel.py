@@ -1,5 +1,6 @@
 """The offline runner's compiled loop (core/run_kernel.py) against stepping in Python: the same
-snapshots to the bit, the same counters, faults, clipping, progress calls and errors."""
+snapshots to the bit, the same counters, faults, clipping, progress calls and errors, and the
+same end states of the yaw law and the FDD."""
 import numpy as np
 import pytest
 
@@ -34,6 +35,19 @@ RUNS = {
         ['duration=2', 'driver.type=sine', 'driver.amplitude=0.04', 'driver.t0=0.2',
          'driver.brake_torque=250', 'driver.brake_start=0.5', TORQUE_FAULTS,
          'road.mu_left=0.4', 'road.mu_patches=10:25:0.8']),
+    'handling RSMC + FDD, outage, brake': (
+        'dry_lane_change_30ms_outage', None, ['duration=2.5', 'driver.brake_torque=150',
+                                             'driver.brake_start=2.0']),
+    'handling SMC + FDD, time-varying σ, stuck and amplified wheels': (
+        'dry_lane_change_30ms_outage', 'smc',
+        ['duration=2', 'faults=torque_fl:stuck@0.8,torque_rr:amplification:1.5@1.0',
+         'yaw_smc_node:reference.sigma_mode=time_varying', 'yaw_smc_node:torque_limit=60']),
+    'handling RSMC + FDD, lateral σ, no friction cap': (
+        'dry_lane_change_30ms_outage', None,
+        ['duration=2', 'yaw_smc_node:reference.sigma_mode=lateral',
+         'yaw_smc_node:reference.friction_bound=0']),
+    'the whole graph: full car, LQR + RSMC + FDD': (
+        'full_graph_iso3888_rough_outage', None, ['duration=4']),
 }
 
 
@@ -42,17 +56,42 @@ def _both(name, controller, overrides):
     out = []
     for compiled in (True, False):
         plant, laws, observers = offline_setup(scenario, controller)
-        assert not observers
         calls = []
         log = simulate.run(plant, laws, progress=lambda k, n: calls.append((k, n)),
-                           compiled=compiled)
-        out.append((plant, laws, log, calls))
+                           observers=observers, compiled=compiled)
+        out.append((plant, laws, log, calls, observers))
     return out
+
+
+def _assert_same_end_states(fast_laws, slow_laws, fast_observers, slow_observers):
+    """The laws' and the FDD's states after the run: what a fault table or a continued run
+    reads."""
+    for kind, law in slow_laws.items():
+        other = fast_laws[kind]
+        assert getattr(other, 'saturated', 0) == getattr(law, 'saturated', 0), kind
+        for name in ('_ls', '_rs'):
+            if hasattr(law, name):
+                assert np.array_equal(getattr(other, name), getattr(law, name)), (kind, name)
+        report = getattr(law, 'report', {})
+        assert report.keys() == getattr(other, 'report', {}).keys()
+        for key, value in report.items():
+            assert np.array_equal(other.report[key], value), (kind, key)
+    assert fast_observers.keys() == slow_observers.keys()
+    for name, observer in slow_observers.items():
+        other = fast_observers[name]
+        assert other._previous == observer._previous
+        assert np.array_equal(other.fdd._fs, observer.fdd._fs)
+        for field, value in vars(observer.verdict).items():
+            if isinstance(value, np.ndarray):
+                assert np.array_equal(getattr(other.verdict, field), value, equal_nan=True), field
+            else:
+                assert getattr(other.verdict, field) == value, field
 
 
 @pytest.mark.parametrize('label', sorted(RUNS))
 def test_compiled_run_equals_stepping_in_python_to_the_bit(label):
-    (fast, fast_laws, fast_log, fast_calls), (slow, slow_laws, slow_log, slow_calls) = _both(*RUNS[label])
+    ((fast, fast_laws, fast_log, fast_calls, fast_observers),
+     (slow, slow_laws, slow_log, slow_calls, slow_observers)) = _both(*RUNS[label])
     assert len(fast_log) == len(slow_log) == slow.steps + 1
     for field in FIELDS:
         a, b = fast_log.column(field), slow_log.column(field)
@@ -66,8 +105,7 @@ def test_compiled_run_equals_stepping_in_python_to_the_bit(label):
     for kind, act in slow.actuators.items():
         other = fast.actuators[kind]
         assert np.array_equal(other.applied, act.applied) and other._stuck == act._stuck, kind
-    for kind, law in slow_laws.items():
-        assert getattr(fast_laws[kind], 'saturated', 0) == getattr(law, 'saturated', 0), kind
+    _assert_same_end_states(fast_laws, slow_laws, fast_observers, slow_observers)
     snap_fast, snap_slow = fast.snapshot(), slow.snapshot()      # the plant's state after it
     for field in FIELDS:
         assert np.array_equal(getattr(snap_fast, field), getattr(snap_slow, field)), field
@@ -76,13 +114,29 @@ def test_compiled_run_equals_stepping_in_python_to_the_bit(label):
 def test_the_cases_exercise_what_they_claim():
     """The faults fire, the limits clip, wheels leave the ground: else the comparison above would
     not test those branches."""
-    (fast, laws, log, _), _ = _both(*RUNS['ride LQR, faults, clipping, contact'])
+    (fast, laws, log, _, _), _ = _both(*RUNS['ride LQR, faults, clipping, contact'])
     assert fast.actuators['suspension'].saturated > 0 and laws['suspension'].saturated > 0
     assert fast.actuators['suspension']._stuck and fast.liftoffs.sum() > 0
-    (fast, _, log, _), _ = _both(*RUNS['full LQR, sine, brake, torque faults, μ split'])
+    (fast, _, log, _, _), _ = _both(*RUNS['full LQR, sine, brake, torque faults, μ split'])
     torque = log.column('torque')
     assert torque[-1, 3] == 0.0 and torque[-1, 2] == pytest.approx(-300.0)   # outage; 1.2 × brake
     assert len(set(log.column('mu')[:, 0])) >= 2 and np.ptp(log.column('steer')) > 0.039
+    # the yaw law and the FDD: the outage found and the wheel dropped, the brake on, the limit hit
+    (_, laws, log, _, observers), _ = _both(*RUNS['handling RSMC + FDD, outage, brake'])
+    since = observers['faults'].verdict.since
+    assert since[:3] == (None,) * 3 and 1.5e9 < since[3] < 1.6e9
+    assert log.column('brake')[-1] == 150.0 and laws['torque'].reliable
+    k_alarm = int(since[3] // 1_000_000)
+    assert np.all(np.abs(log.column('torque')[k_alarm + 2:2000, 3]) == 0.0)   # commanded nothing
+    (_, laws, log, _, observers), _ = _both(
+        *RUNS['handling SMC + FDD, time-varying σ, stuck and amplified wheels'])
+    assert laws['torque'].saturated > 0 and not laws['torque'].reliable
+    assert any(observers['faults'].verdict.alarm)
+    assert np.ptp(log.column('torque')[:, 1]) > 0 and np.ptp(log.column('torque')[:, 0]) > 0
+    (_, laws, _, _, observers), _ = _both(*RUNS['the whole graph: full car, LQR + RSMC + FDD'])
+    since = observers['faults'].verdict.since
+    assert since[:3] == (None,) * 3 and 2.8e9 < since[3] < 3.1e9
+    assert laws['suspension'].saturated >= 0 and laws['torque'].saturated > 0
 
 
 def test_a_diverging_run_fails_as_stepping_does():
@@ -122,13 +176,29 @@ def test_a_step_that_raises_inside_the_compiled_loop_fails_as_stepping_does(name
     assert outcomes[0] == outcomes[1] and outcomes[0][1:] == (20, 21)
 
 
-def test_a_law_without_a_compiled_form_or_an_observer_takes_the_python_path():
-    scenario = Scenario(SCENARIOS / 'bump_80kmh.yaml', ['duration=0.2'])
-    plant, laws, _ = offline_setup(scenario, 'skyhook')
+def _fresh_log(plant):
     plant.reset()
     log = simulate.SnapshotLog(plant.steps + 1)
     log.append(plant.snapshot())
+    return log
+
+
+def test_a_law_or_an_observer_without_a_compiled_form_takes_the_python_path():
+    from chassis_lab.core import dyc, fdd
+    scenario = Scenario(SCENARIOS / 'bump_80kmh.yaml', ['duration=0.2'])
+    plant, laws, _ = offline_setup(scenario, 'skyhook')
+    log = _fresh_log(plant)
     assert plant.run_compiled(laws, log) is False and plant.k == 0 and len(log) == 1
-    plant, laws, observers = offline_setup(Scenario(SCENARIOS / 'dry_lane_change_30ms_outage.yaml',
-                                                    ['duration=0.05']))
-    assert observers and len(simulate.run(plant, laws, observers=observers)) == plant.steps + 1
+    scenario = Scenario(SCENARIOS / 'dry_lane_change_30ms_outage.yaml', ['duration=0.05'])
+    plant, laws, observers = offline_setup(scenario)
+    numpy_fdd = fdd.FddObserver(fdd.WheelFdd(observers['faults'].fdd.params))
+    law = laws['torque']
+    numpy_law = dyc.SlidingModeYaw(law.params, law.dynamics, law.reference, law.gains, law.limit,
+                                   law.reliable, law.friction_bound)
+    for try_laws, try_observers in (({'torque': numpy_law}, observers),
+                                    (laws, {'faults': numpy_fdd}),
+                                    (laws, {'faults': observers['faults'], 'other': numpy_fdd})):
+        log = _fresh_log(plant)
+        assert plant.run_compiled(try_laws, log, observers=try_observers) is False
+        assert plant.k == 0 and len(log) == 1
+    assert len(simulate.run(plant, laws, observers={'faults': numpy_fdd})) == plant.steps + 1

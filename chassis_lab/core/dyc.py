@@ -28,7 +28,8 @@ import numpy as np
 from . import handling as hm
 from .params import Param
 from .ride import GRAVITY
-from .run_kernel import ZERO_LAW
+from . import yaw_kernel as yk
+from .run_kernel import LAW_SLIDING, ZERO_LAW
 
 YAW_NODE = 'yaw_smc_node'
 YAW_LAWS = ('none', 'smc', 'rsmc')
@@ -157,6 +158,62 @@ class SlidingModeYaw:
         return sample.gamma_d, sample.gamma_d_dot, sample.gamma_d_ddot
 
 
+class SlidingModeYawKernel(SlidingModeYaw):
+    """:class:`SlidingModeYaw` in one compiled call a command (``yaw_kernel.smc_command``: its
+    numbers to rounding, the same on every CPU), which the compiled offline run
+    (``run_kernel``) also takes whole. ``dynamics`` must be a ``handling_kernel.HandlingKernel``
+    and the reference one with ``kernel_constants()`` (:func:`build_yaw_law` checks)."""
+
+    def __init__(self, params, dynamics, reference, gains, limit, reliable=False,
+                 friction_bound=0.0):
+        self._ls, self._rs = np.zeros(yk.N_LAW), np.zeros(yk.N_REFERENCE)
+        self._out, self._G = np.zeros(yk.N_OUT), np.zeros(4)
+        self._inputs = (np.zeros(hm.N_STATE), np.zeros(4), np.zeros(4), np.zeros(4))
+        self._rc = reference.kernel_constants()
+        self._lc = np.array([gains.c, gains.phi, gains.rho + gains.eta, limit, float(reliable),
+                             friction_bound, *hm.static_loads(params)], dtype=float)
+        super().__init__(params, dynamics, reference, gains, limit, reliable, friction_bound)
+
+    def reset(self):
+        super().reset()
+        self._ls[:], self._rs[:] = 0.0, 0.0
+
+    def command(self, snapshot, faults=None):
+        ls = self._ls
+        if ls[yk.L_STARTED] and snapshot.stamp_ns <= ls[yk.L_STAMP]:
+            self.reset()
+        h, mu, alarm, delivered = self._inputs    # the kernel's own float64 buffers
+        h[:], mu[:] = snapshot.h, snapshot.mu
+        if faults is not None:
+            alarm[:], delivered[:] = faults.alarm, faults.delivered
+        yk.smc_command(ls, self._lc, self._rs, self._rc, h, float(snapshot.steer),
+                       float(snapshot.stamp_ns), mu, float(snapshot.brake), alarm, delivered,
+                       faults is not None, self.dynamics._c, self.dynamics._w, self._G,
+                       self._out)
+        return self._after_command()
+
+    def _after_command(self):
+        """The torques of the last command; its report and saturation count taken in."""
+        out = self._out
+        torque = out[yk.O_TORQUE:yk.O_TORQUE + 4].copy()
+        self.saturated += int(out[yk.O_AT_LIMIT])
+        self.report = {'reference': out[yk.O_REFERENCE], 'sliding': out[yk.O_SLIDING],
+                       'error': out[yk.O_ERROR], 'phi': out[yk.O_PHI], 'G': self._G.copy(),
+                       'yaw_moment': yaw_moment(self.params, torque)}
+        return torque
+
+    def kernel_form(self):
+        """The law for the compiled run: (``run_kernel.LAW_SLIDING``, its arrays)."""
+        return (LAW_SLIDING, (self._ls, self._lc, self._rs, self._rc, self.dynamics._c,
+                              self.dynamics._w, self._G, self._out))
+
+    def after_compiled_run(self, at_limit):
+        """Take in a compiled run's end: its last command's report, ``at_limit`` commands
+        clipped over the run."""
+        self._out[yk.O_AT_LIMIT] = at_limit
+        self._after_command()
+
+
 def yaw_moment(params, torque):
     """The yaw moment (N·m, left positive) wheel torques ask for in steady rolling, each wheel's
     F_x = T/R_w acting at its lateral arm: Σ −y_i·T_i/R_w."""
@@ -202,6 +259,8 @@ def build_yaw_law(values, vehicle, dt=1e-3):
     p = vehicle.handling
     gains = SmcGains(eta=values['smc.eta'], c=values['smc.c'], phi=values['smc.phi'],
                      rho=values['smc.rho'])
-    return SlidingModeYaw(p, handling_dynamics(p, hm.THESIS_SLIP, dt), build_reference(values, p),
-                          gains, values['torque_limit'], reliable=values['law'] == 'rsmc',
-                          friction_bound=values['reference.friction_bound'])
+    dynamics, reference = handling_dynamics(p, hm.THESIS_SLIP, dt), build_reference(values, p)
+    compiled = getattr(dynamics, 'compiled', False) and reference.kernel_constants() is not None
+    law = SlidingModeYawKernel if compiled else SlidingModeYaw
+    return law(p, dynamics, reference, gains, values['torque_limit'],
+               reliable=values['law'] == 'rsmc', friction_bound=values['reference.friction_bound'])

@@ -94,6 +94,8 @@ import numpy as np
 
 from . import handling as hm
 from . import tyre
+from . import yaw_kernel as yk
+from .jit import enabled
 from .params import Param, validate
 
 #: what the FDD reads of a plant snapshot (see :func:`measurements`)
@@ -314,6 +316,64 @@ class WheelFdd:
                        delivered=self._delivered.copy())
 
 
+class WheelFddKernel(WheelFdd):
+    """:class:`WheelFdd` with each update one compiled call (``yaw_kernel.fdd_update``: its
+    numbers to rounding, the same on every CPU), which the compiled offline run also takes
+    whole. Pure slip only (:func:`build_fdd` checks); its state is one array."""
+
+    def __init__(self, params, slip=hm.THESIS_SLIP, dt=1e-3, settings=FddSettings(),
+                 torque_limit=math.inf):
+        self._fs, self._f_hat = np.zeros(yk.N_FDD), np.zeros(4)
+        self._inputs = (np.zeros(4), np.zeros(4), np.zeros(4))
+        super().__init__(params, slip, dt, settings, torque_limit)
+        s = settings
+        B, C, D, E = (np.broadcast_to(c, (4,)) for c in self._longitudinal)
+        self._fc = np.array([s.gain, s.threshold, s.band_low, s.band_high,
+                             round(s.persistence * 1e9), s.window, s.min_torque, s.min_time,
+                             self.torque_limit, params.R_w, params.I_w, slip.speed_floor,
+                             0.0 if slip.kinematics == 'thesis' else 1.0, *self._positions[0],
+                             *self._positions[1], *B, *C, *D, *E], dtype=float)
+
+    def reset(self):
+        fs = self._fs
+        fs[:] = 0.0
+        fs[yk.F_SINCE:yk.F_SINCE + 4] = fs[yk.F_ONSET:yk.F_ONSET + 4] = -1.0
+        self.verdict = self._verdict(0)
+
+    def update(self, meas, commanded_torque):
+        fs = self._fs
+        if fs[yk.F_STARTED] and meas.stamp_ns <= fs[yk.F_STAMP]:
+            self.reset()
+        omega, mu, torque = self._inputs          # the kernel's own float64 buffers
+        omega[:], mu[:] = meas.omega, meas.mu
+        if commanded_torque is not None:
+            torque[:] = commanded_torque
+        yk.fdd_update(fs, self._fc, float(meas.stamp_ns), omega, float(meas.v_x),
+                      float(meas.v_y), float(meas.yaw_rate), float(meas.steer), mu, torque,
+                      self._f_hat)
+        self.verdict = self._verdict(meas.stamp_ns)
+        return self.verdict
+
+    def _verdict(self, stamp_ns):
+        fs = self._fs
+
+        def part(at):
+            return fs[at:at + 4].copy()
+        time, cc, ca = fs[yk.F_SUMS:yk.F_SUMS + 12].reshape(3, 4)
+        valid = cc > 0.0
+        return Verdict(stamp_ns=int(stamp_ns), residual=part(yk.F_RESIDUAL),
+                       scale=part(yk.F_SCALE), alarm=tuple((part(yk.F_ALARM) != 0.0).tolist()),
+                       since=tuple(None if t < 0.0 else int(t) for t in fs[yk.F_SINCE:][:4]),
+                       effectiveness=np.where(valid, ca / np.where(valid, cc, 1.0), np.nan),
+                       effectiveness_valid=tuple((time >= self.settings.min_time
+                                                  - 1e-12).tolist()),
+                       delivered=part(yk.F_DELIVERED))
+
+    def kernel_form(self):
+        """(state, constants) for the compiled run."""
+        return self._fs, self._fc
+
+
 def diagnose(fdd, snapshots, demands):
     """Verdicts (one per snapshot) of ``fdd`` over a run: ``demands[k]`` is what was commanded
     over the step from snapshot k to k+1 (see :func:`demand`). Resets ``fdd`` first."""
@@ -344,6 +404,16 @@ class FddObserver:
     def verdict(self):
         return self.fdd.verdict
 
+    def kernel_form(self):
+        """The FDD's (state, constants) for the compiled run, or None without a compiled FDD."""
+        form = getattr(self.fdd, 'kernel_form', None)
+        return None if form is None else form()
+
+    def after_compiled_run(self, snapshot):
+        """Take in a compiled run's end, where this observer last saw ``snapshot``."""
+        self._previous = (int(snapshot.stamp_ns), float(snapshot.brake))
+        self.fdd.verdict = self.fdd._verdict(snapshot.stamp_ns)
+
     def update(self, snapshot, commands):
         meas = measurements(snapshot)
         torque = None
@@ -359,8 +429,9 @@ def build_fdd(values, vehicle, dt=1e-3):
     :class:`~chassis_lab.core.vehicle.Vehicle`'s handling model on its static loads, with the
     thesis' slips."""
     vehicle.require('handling')
-    monitor = WheelFdd(vehicle.handling, hm.THESIS_SLIP, dt, FddSettings.from_values(values),
-                       values.get('torque_limit', math.inf))
+    cls = WheelFddKernel if enabled() and hm.THESIS_SLIP.combined == 'pure' else WheelFdd
+    monitor = cls(vehicle.handling, hm.THESIS_SLIP, dt, FddSettings.from_values(values),
+                  values.get('torque_limit', math.inf))
     return FddObserver(monitor)
 
 

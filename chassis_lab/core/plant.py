@@ -419,25 +419,36 @@ class _Plant:
         """The plant's part of ``run_kernel.run_steps``' arguments, or None: no compiled run."""
         return None
 
-    def run_compiled(self, laws, snapshots, progress=None):
+    def run_compiled(self, laws, snapshots, progress=None, observers=None):
         """Run on from the current step to the end in ``run_kernel`` (the same numbers as
         stepping), logging each new snapshot into ``snapshots`` (which holds the current one),
-        when the plant and each law of ``laws`` ({kind: law}) have a compiled form. Returns
-        False, having done nothing, when one has not. ``progress`` as in ``simulate.run``."""
+        when the plant, each law of ``laws`` ({kind: law}) and each of ``observers`` (as in
+        ``simulate.run``: the FDD as 'faults' at most) have a compiled form. Returns False,
+        having done nothing, when one has not. ``progress`` as in ``simulate.run``."""
         forms = {kind: rk.ZERO_LAW if laws.get(kind) is None
                  else getattr(laws[kind], 'kernel_form', lambda: None)()
                  for kind in self.command_kinds}
-        if any(form is None for form in forms.values()) or not compiled():
+        observers = observers or {}
+        fdd = observers.get('faults')
+        fdd_form = None if fdd is None else getattr(fdd, 'kernel_form', lambda: None)()
+        if (any(form is None for form in forms.values()) or not compiled()
+                or set(observers) - {'faults'} or (fdd is not None and fdd_form is None)):
             return False
-        if forms.get('torque', rk.ZERO_LAW)[0] != rk.LAW_ZERO:
+        yaw_code, yaw = forms.get('torque', rk.ZERO_LAW)[:2]
+        if yaw_code not in (rk.LAW_ZERO, rk.LAW_SLIDING):
             return False
         model = self._kernel_model()
         if model is None:
             return False
+        if yaw_code == rk.LAW_ZERO:
+            yaw = (np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
+                   np.zeros((0, 0)), np.zeros(0), np.zeros(0))
+        fs, fc = fdd_form or (np.zeros(0), np.zeros(0))
+        fdd_arrays = (fs, fc, np.zeros(rk.N_FDD_WORK))
         code, limit, hold_ns, gain = forms.get('suspension', rk.ZERO_LAW)
         law = np.array([[code, limit, hold_ns]], dtype=float)
         gain = np.zeros((4, fk.N_RIDE)) if gain is None else gain
-        law_counts = np.zeros(1, dtype=np.int64)
+        law_counts = np.zeros(2, dtype=np.int64)     # clipped: suspension, torque
         kinds = ('suspension', 'torque')
         # a kind the model lacks: idle actuators of that kind, which the loop does not use
         arrays = {kind: self.actuators.get(kind, Actuators(kind, 1.0)).kernel_arrays()
@@ -449,7 +460,8 @@ class _Plant:
         try:
             while k < self.steps and reached == fk.OK:
                 k_end = min(self.steps, (k // 1000 + 1) * 1000)
-                k, reached = rk.run_steps(k, k_end, law, gain, law_counts, actuators, log, *model)
+                k, reached = rk.run_steps(k, k_end, law, gain, law_counts, actuators, log, yaw,
+                                          fdd is not None, fdd_arrays, *model)
                 row = k if reached == fk.OK else k - 1
                 snapshots.filled(row + 1)
                 if reached == fk.OK and progress is not None and k % 1000 == 0:
@@ -466,6 +478,11 @@ class _Plant:
                     self.actuators[kind].from_kernel(*arrays[kind][3:])
             if code == rk.LAW_FEEDBACK:
                 laws['suspension'].saturated += int(law_counts[0])
+            seen = snapshots[k - 1] if k > 0 else None   # the last snapshot laws and FDD took
+            if yaw_code == rk.LAW_SLIDING and seen is not None:
+                laws['torque'].after_compiled_run(int(law_counts[1]))
+            if fdd is not None and seen is not None:
+                fdd.after_compiled_run(seen)
         if reached != fk.OK:
             raise divergence(reached, self.bounds, k, self.dt)
         return True

@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from . import yaw_kernel as yk
 from .handling import understeer_gradient
 from .linsys import discretize
 from .params import Param, ParameterError
@@ -400,6 +401,19 @@ class YawReference:
     def last(self):
         """The last sample returned (None before the first call)."""
         return None if self._state is None else self._state.sample
+
+    def kernel_constants(self):
+        """The constants of ``yaw_kernel.reference_update``, which computes this reference as
+        the yaw law calls it (β and γ given, no a_y), or None for a ``forces`` γ2 (which it
+        does not compute)."""
+        cfg, p = self.config, self.p
+        if cfg.gamma2 != 'linear':
+            return None
+        mode = {'time_varying': yk.SIGMA_TIME_VARYING, 'lateral': yk.SIGMA_LATERAL}.get(
+            cfg.sigma_mode, yk.SIGMA_HELD)
+        return np.array([mode, cfg.tau, cfg.sigma, cfg.beta_max, cfg.delta_floor,
+                         cfg.integral_floor, cfg.speed_floor, p.wheelbase, understeer_gradient(p),
+                         p.C_f, p.C_r, p.l_f, p.l_r, p.m], dtype=float)
 
     def update(self, t, delta, v, *, a_y=None, beta=None, yaw_rate=None, fy_front=None,
                fy_rear=None):

@@ -1,14 +1,18 @@
 """The offline runner's loop, compiled: whole stretches of a run in one call, for runs whose every
-part has a compiled form (``simulate.run`` asks the plant, the plant asks each law).
+part has a compiled form (``simulate.run`` asks the plant, the plant asks each law and observer).
 
 Every plant qualifies (ride, handling, full). A law qualifies when it is none at all, zero (the
-passive suspension, no wheel torque) or the limited linear state feedback of the LQR (u = −K x
-with the start-up hold and the force limit of ``controllers.Limited``); observers (the FDD) and
-the other laws do not, and their runs take the step-by-step path. Each step here is what that path does,
-in its order and with the same compiled pieces: the law's command from snapshot k, the driver's
-brake, the actuators' clipping and faults (``faults.Actuators.apply``), the plant's step
-(``plant_kernel``), then the driver and the friction at the new instant and snapshot k+1 written
-into the run's log. The numbers are the same to the bit (tested, scenario by scenario).
+passive suspension, no wheel torque), the limited linear state feedback of the LQR (u = −K x
+with the start-up hold and the force limit of ``controllers.Limited``) or the sliding-mode yaw
+law (``dyc.SlidingModeYawKernel``, SMC and RSMC); an observer when it is the FDD
+(``fdd.FddObserver`` of a ``WheelFddKernel``). Other runs take the step-by-step path. Each step
+here is what that path does, in its order and with the same compiled pieces: the FDD takes
+snapshot k with the torque asked for over the step before, the laws command from snapshot k
+(RSMC with the FDD's verdict of the step before), the driver's brake, the actuators' clipping
+and faults (``faults.Actuators.apply``), the plant's step (``plant_kernel``), then the driver and
+the friction at the new instant and snapshot k+1 written into the run's log. The numbers are the
+same to the bit (tested, scenario by scenario), and so are the laws' and the FDD's states at the
+end.
 
 This is what makes the offline runner fast enough for sweeps: about a microsecond a step for the
 ride car and LQR, four for the handling car, ten for the full car, instead of tens in Python.
@@ -18,10 +22,11 @@ import numpy as np
 from . import plant_kernel as pk
 from .faults import A_AT_LIMIT, A_SATURATED, F_FACTOR, F_INDEX, F_STUCK
 from .jit import jit
+from . import yaw_kernel as yk
 from .kernels import product_into, pursuit
 
-#: law codes: what commands a kind of actuator
-LAW_ZERO, LAW_FEEDBACK = 0, 1
+#: law codes: what commands a kind of actuator (the sliding-mode yaw law: the torque only)
+LAW_ZERO, LAW_FEEDBACK, LAW_SLIDING = 0, 1, 2
 #: a law's form for the compiled run (its ``kernel_form()``): (code, force limit N, hold end ns,
 #: gain −K or None)
 ZERO_LAW = (LAW_ZERO, 0.0, 0, None)
@@ -90,15 +95,53 @@ def _friction(distance, wheelbase, base, patches, mu):
                 mu[c] = patches[j, 2]
 
 
+#: the FDD's work array in the compiled run: f̂_x scratch, what was asked of the actuators over
+#: the step before (carried from one stretch of steps to the next), the verdict the law reads
+W_F_HAT, W_DEMAND, W_ALARM, W_DELIVERED = 0, 4, 8, 12
+N_FDD_WORK = 16
+
+
 @jit
-def run_steps(k, k_end, laws, gains, law_counts, actuators, log, model, s, n, rc, hc, hw, road,
-              timing, brake, driver, profile, path, path_params, friction, ride_road):
+def _yaw_and_fdd(yaw, use_fdd, fdd, k, stamp, h, steer, mu, brake_now, torque_cmd):
+    """The yaw law's torque for snapshot k into ``torque_cmd`` (returns how many wheels it holds
+    at the limit), after the FDD (``use_fdd``) has taken snapshot k with what was asked of the
+    actuators over the step before (``FddObserver.update``), the law reading the FDD's verdict
+    of that step before, as ``simulate.run`` gives it."""
+    ls, lc, rs, rcr, yc, yw, G, out = yaw
+    fs, fc, work = fdd
+    verdict, fdd_demand = work[W_ALARM:W_ALARM + 8], work[W_DEMAND:W_DEMAND + 4]
+    if use_fdd:
+        for c in range(4):
+            verdict[c] = fs[yk.F_ALARM + c]
+            verdict[4 + c] = fs[yk.F_DELIVERED + c]
+        yk.fdd_update(fs, fc, stamp, h[3:7], h[0], h[1], h[2], steer, mu, fdd_demand,
+                      work[W_F_HAT:W_F_HAT + 4])
+    at_limit = 0
+    if ls.shape[0] == 0:
+        for c in range(4):
+            torque_cmd[c] = 0.0
+    else:
+        yk.smc_command(ls, lc, rs, rcr, h, steer, stamp, mu, brake_now, verdict[:4],
+                       verdict[4:], use_fdd and k > 0, yc, yw, G, out)
+        for c in range(4):
+            torque_cmd[c] = out[yk.O_TORQUE + c]
+        at_limit = int(out[yk.O_AT_LIMIT])
+    for c in range(4):
+        fdd_demand[c] = torque_cmd[c] - brake_now
+    return at_limit
+
+
+@jit
+def run_steps(k, k_end, laws, gains, law_counts, actuators, log, yaw, use_fdd, fdd, model, s, n,
+              rc, hc, hw, road, timing, brake, driver, profile, path, path_params, friction,
+              ride_road):
     """Steps k → k_end of a run whose snapshot k is logged; each step writes snapshot k+1 into
     ``log`` (the columns of ``SnapshotLog.columns_to_fill``). Returns (the step reached, its
     check's code): on a failed check the loop stops there, with that snapshot not logged.
-    ``laws``, ``gains``, ``law_counts``, ``actuators`` are what ``plant._Plant.run_compiled``
-    packs, ``model`` (0 ride, 1 full, 2 handling) and the rest what the plant's ``_kernel_model``
-    does."""
+    ``laws``, ``gains``, ``law_counts``, ``actuators``, ``yaw`` (the sliding-mode law's arrays,
+    empty for none), ``use_fdd`` and ``fdd`` (the FDD's state, constants and scratch) are what
+    ``plant._Plant.run_compiled`` packs, ``model`` (0 ride, 1 full, 2 handling) and the rest what
+    the plant's ``_kernel_model`` does."""
     dt_ns, speed = int(timing[0]), timing[1]
     (steps, stamps, distance_col, speed_col, road_col, rate_col, mu_col, load_col, x_col, u_col,
      h_col, torque_col, steer_col, brake_col, angle_col) = log
@@ -117,11 +160,13 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, model, s, n, rc
                      scratch)
         _actuate(u_cmd, u_limit, u_faults, u_starts, u_stuck, u_applied, u_counts, stamp, scratch)
         if model != 0:
-            for c in range(4):
-                t_cmd[c] = 0.0
+            brake_now = brake[0] if stamp >= brake[1] else 0.0
+            law_counts[1] += _yaw_and_fdd(yaw, use_fdd, fdd, k, float(stamp),
+                                          s[pk.S_H:pk.S_H + pk.N_HANDLING], steer, mu, brake_now,
+                                          t_cmd)
             if brake[0] > 0.0 and stamp >= brake[1]:
                 for c in range(4):
-                    t_cmd[c] = 0.0 - brake[0]
+                    t_cmd[c] = t_cmd[c] - brake[0]
             _actuate(t_cmd, t_limit, t_faults, t_starts, t_stuck, t_applied, t_counts, stamp,
                      scratch)
             if model == 1:

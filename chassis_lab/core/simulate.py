@@ -17,9 +17,9 @@ def run(plant, laws=None, progress=None, observers=None, compiled=True):
     ``inputs`` gets that observer's output of the previous step as a keyword argument, as the
     graph delivers it (the yaw controller uses the FDD's verdict for step k−1).
 
-    Where the plant and every law have a compiled form and there are no observers (any model,
-    passive or under the LQR, no yaw control), the run goes through ``run_kernel``'s
-    compiled loop: the same numbers, many times faster. ``compiled=False`` steps in Python all
+    Where the plant, every law and every observer have a compiled form (any model, passive or
+    under the LQR, with SMC or RSMC and the FDD), the run goes through ``run_kernel``'s
+    compiled loop: the same numbers, and the same end states of laws and FDD, many times faster. ``compiled=False`` steps in Python all
     the same (the reference the compiled loop is tested against).
 
     Returns the snapshots, one per step including the final instant, as a
@@ -37,8 +37,8 @@ def run(plant, laws=None, progress=None, observers=None, compiled=True):
     snapshots = SnapshotLog(plant.steps + 1)
     snap = plant.snapshot()
     snapshots.append(snap)
-    if (compiled and not observers and hasattr(plant, 'run_compiled')
-            and plant.run_compiled(laws, snapshots, progress)):
+    if (compiled and hasattr(plant, 'run_compiled')
+            and plant.run_compiled(laws, snapshots, progress, observers)):
         return snapshots
     commands, outputs = {}, {}
     while not plant.finished:
