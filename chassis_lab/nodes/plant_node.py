@@ -23,7 +23,7 @@ from ..core.lockstep import LockstepGate
 from ..core.scenario import PLANT_NODE, PLANT_PARAMS, build_plant, required_commands, substeps
 from ..core.timing import SimTimeSchedule, latency_summary, period_stats
 from .ros_params import declare_and_validate
-from .runtime import SPIN_ERRORS, LeanNode, interrupted, start_node
+from .runtime import SPIN_ERRORS, LeanExecutor, LeanNode, interrupted, start_node
 
 # A short writer history keeps Fast DDS piggybacking heartbeats, so acknowledgements (and the
 # final wait for them) are prompt; subscribers buffer in their own, deeper, history.
@@ -321,7 +321,7 @@ class PlantNode(LeanNode):
 def main(args=None):
     node = start_node(PLANT_NODE, PlantNode, (ParameterError, ValueError), args)
     try:
-        rclpy.spin_until_future_complete(node, node.done)
+        rclpy.spin_until_future_complete(node, node.done, executor=LeanExecutor())
         code = node.done.result() if node.done.done() else 1
     except SPIN_ERRORS as e:
         if not interrupted(e):

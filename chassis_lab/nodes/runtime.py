@@ -9,8 +9,10 @@ import sys
 
 import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, TimeoutObject
+from rclpy.subscription import Subscription
+from rclpy.utilities import timeout_sec_to_nsec
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 
 from .. import msgs_util as mu
@@ -32,6 +34,76 @@ class LeanNode(Node):
     def create_subscription(self, *args, event_callbacks=None, **kwargs):
         events = event_callbacks or SubscriptionEventCallbacks(use_default_callbacks=False)
         return super().create_subscription(*args, event_callbacks=events, **kwargs)
+
+
+class LeanExecutor(SingleThreadedExecutor):
+    """A single-threaded executor that waits once per wake-up and then calls every ready timer,
+    subscription and service of its nodes in place, in that order.
+
+    rclpy's SingleThreadedExecutor makes a task of each callback and triggers its own guard
+    condition before and after it, so each callback is followed by a second wait that finds
+    nothing, the wait set built again from every entity in Python: in lockstep, where every
+    message is a wake-up, that doubles a node's executor cost. What this loop does not call
+    itself (tasks, clients, guard conditions of a node, waitables such as QoS event handlers)
+    goes through rclpy's own path for that wake-up, as do ``spin_until_future_complete``'s
+    timeouts. Signals end it as they end rclpy's (ExternalShutdownException).
+    """
+
+    def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False):
+        nodes = self.get_nodes()
+        if (self._tasks or isinstance(timeout_sec, TimeoutObject)
+                or any(any(map(self.can_execute, (*n.clients, *n.guards, *n.waitables)))
+                       for n in nodes)):
+            return super()._spin_once_impl(timeout_sec, wait_condition)
+        if wait_condition():
+            return
+        timers = [t for n in nodes for t in n.timers if self.can_execute(t)]
+        subs = [s for n in nodes for s in n.subscriptions if self.can_execute(s)]
+        services = [s for n in nodes for s in n.services if self.can_execute(s)]
+        guards = (self._guard, self._sigint_gc)
+        # No entity is destroyed while this one thread waits: their handles are not held.
+        wait_set = rclpy_implementation.WaitSet(len(subs), len(guards), len(timers), 0,
+                                                len(services), 0, self._context.handle)
+        wait_set.clear_entities()
+        for sub in subs:
+            wait_set.add_subscription(sub.handle)
+        for timer in timers:
+            wait_set.add_timer(timer.handle)
+        for service in services:
+            wait_set.add_service(service.handle)
+        for guard in guards:
+            wait_set.add_guard_condition(guard.handle)
+        wait_set.wait(timeout_sec_to_nsec(timeout_sec))
+        if self._is_shutdown:
+            return
+        if not self._context.ok():
+            raise ExternalShutdownException()
+        ready_timers = wait_set.get_ready_entities('timer')
+        ready_subs = wait_set.get_ready_entities('subscription')
+        ready_services = wait_set.get_ready_entities('service')
+        for timer in timers:
+            if timer.handle.pointer in ready_timers:
+                with timer.handle:
+                    if not timer.handle.is_timer_ready():
+                        continue
+                    timer.handle.call_timer()
+                timer.callback()
+        for sub in subs:
+            if sub.handle.pointer in ready_subs:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                if taken is not None:
+                    if sub._callback_type is Subscription.CallbackType.MessageOnly:
+                        sub.callback(taken[0])
+                    else:
+                        sub.callback(*taken)
+        for service in services:
+            if service.handle.pointer in ready_services:
+                with service.handle:
+                    request, header = service.handle.service_take_request(service.srv_type.Request)
+                if header is not None:
+                    service.send_response(service.callback(request, service.srv_type.Response()),
+                                          header)
 
 
 #: set by the launcher to its process id in each node it starts (tools.graph.NodeProcesses)
@@ -83,7 +155,7 @@ def decoded(node, decode, msg, topic):
         return None
 
 
-RCLError = _rclpy.RCLError
+RCLError = rclpy_implementation.RCLError
 #: what spinning raises when SIGINT/SIGTERM shuts a node down (see :func:`interrupted`)
 SPIN_ERRORS = (KeyboardInterrupt, ExternalShutdownException, RCLError)
 
@@ -99,7 +171,7 @@ def spin_until_shutdown(node, on_exit=None):
     """Spin ``node`` until SIGINT/SIGTERM or rclpy shutdown; call ``on_exit`` (also when spinning
     failed), destroy the node and shut rclpy down."""
     try:
-        rclpy.spin(node)
+        rclpy.spin(node, executor=LeanExecutor())
     except SPIN_ERRORS as e:
         if not interrupted(e):
             raise

@@ -70,7 +70,7 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     params_files = [params_file.resolve()]
 
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from ..nodes.runtime import LeanExecutor
     from .observer import StateObserver
 
     procs = NodeProcesses(out / 'logs', env)
@@ -78,7 +78,7 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     context = rclpy.Context()   # our own, so a caller's rclpy is left alone
     rclpy.init(context=context)
     observer = StateObserver(OBSERVER_NODE, context=context)
-    executor = SingleThreadedExecutor(context=context)
+    executor = LeanExecutor(context=context)
     executor.add_node(observer)
     try:
         if record:
@@ -189,7 +189,8 @@ def graph_parameters(scenario, controllers, mode=None, recording=None, stats_fil
         # Lockstep: log times on the simulation clock the plant publishes.
         sections[RECORDER_NODE] = dict(scenario.recorder_values(),
                                        output=str(Path(recording).resolve()),
-                                       use_sim_time=plant_values['mode'] == 'lockstep')
+                                       log_time='clock' if plant_values['mode'] == 'lockstep'
+                                       else 'receipt')
     return sections
 
 

@@ -5,16 +5,16 @@ States are taken as serialized bytes and decoded after the run: the callback sta
 observer keeps up with a 1 kHz plant even on a busy machine.
 """
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from .. import msgs_util as mu
 from ..bag.recorder import RECORDER_NODE
+from ..nodes.runtime import LeanNode
 
 
-class StateObserver(Node):
+class StateObserver(LeanNode):
     """Keeps every vehicle/state message; :meth:`ordered` gives one snapshot per stamp."""
 
     def __init__(self, name, context=None):

@@ -1,0 +1,109 @@
+"""nodes.runtime.LeanExecutor: one wait per wake-up, then every ready timer, subscription and
+service called in place (rclpy's SingleThreadedExecutor takes two waits a callback); a node
+with something it does not handle itself (a client) still spins, through rclpy's path."""
+import threading
+import time
+from types import SimpleNamespace
+
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+from rcl_interfaces.srv import GetParameters             # noqa: E402
+from rclpy.executors import SingleThreadedExecutor       # noqa: E402
+from std_msgs.msg import String                          # noqa: E402
+
+from chassis_lab.nodes import runtime                    # noqa: E402
+from chassis_lab.nodes.runtime import LeanExecutor, LeanNode   # noqa: E402
+
+
+@pytest.fixture
+def context():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def _counting_waits(monkeypatch):
+    """Count the wait sets LeanExecutor builds (one per wait)."""
+    made = []
+    real = runtime.rclpy_implementation
+
+    def wait_set(*args):
+        made.append(1)
+        return real.WaitSet(*args)
+    monkeypatch.setattr(runtime, 'rclpy_implementation',
+                        SimpleNamespace(WaitSet=wait_set, RCLError=real.RCLError))
+    return made
+
+
+def _probe(context, name):
+    node = LeanNode(name, context=context)
+    pub = node.create_publisher(String, f'{name}/topic', 10)
+    got, ticks = [], []
+
+    def tick():
+        ticks.append(1)
+        pub.publish(String(data=str(len(ticks))))
+    node.create_subscription(String, f'{name}/topic', lambda m: got.append(m.data), 10)
+    node.create_timer(0.01, tick)
+    return node, got, ticks
+
+
+def test_timers_and_subscriptions_cost_one_wait_each(context, monkeypatch):
+    waits = _counting_waits(monkeypatch)
+    node, got, ticks = _probe(context, 'lean_probe')
+    executor = LeanExecutor(context=context)
+    executor.add_node(node)
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.1)
+    assert len(ticks) >= 20
+    assert got == [str(i) for i in range(1, len(got) + 1)] and len(got) >= len(ticks) - 2
+    # rclpy's executor: two waits per callback (4 a tick here); lean: at most one per callback
+    assert len(waits) <= len(ticks) + len(got) + 3
+    executor.shutdown()
+    node.destroy_node()
+
+
+def test_a_parameter_request_is_answered(context):
+    node, _, _ = _probe(context, 'lean_params')
+    node.declare_parameter('answer', 42)
+    executor = LeanExecutor(context=context)
+    executor.add_node(node)
+    other = rclpy.Context()
+    rclpy.init(context=other)
+    asker = rclpy.create_node('lean_asker', context=other)
+    client = asker.create_client(GetParameters, '/lean_params/get_parameters')
+    asking = SingleThreadedExecutor(context=other)
+    asking.add_node(asker)
+    thread = threading.Thread(target=asking.spin, daemon=True)
+    thread.start()
+    try:
+        deadline = time.monotonic() + 20
+        while not client.service_is_ready() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        future = client.call_async(GetParameters.Request(names=['answer']))
+        while not future.done() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert future.done() and future.result().values[0].integer_value == 42
+    finally:
+        asking.shutdown()
+        rclpy.try_shutdown(context=other)
+        thread.join(timeout=5)
+        executor.shutdown()
+        node.destroy_node()
+
+
+def test_a_node_with_a_client_spins_through_rclpys_path(context, monkeypatch):
+    waits = _counting_waits(monkeypatch)
+    node, got, ticks = _probe(context, 'lean_client')
+    node.create_client(GetParameters, '/nobody/get_parameters')
+    executor = LeanExecutor(context=context)
+    executor.add_node(node)
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.1)
+    assert len(ticks) >= 10 and len(got) >= len(ticks) - 2 and not waits
+    executor.shutdown()
+    node.destroy_node()
