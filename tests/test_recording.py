@@ -109,12 +109,17 @@ def test_times_are_simulation_time_in_lockstep(recorded):
                        for _, m in messages['/vehicle/state']])
     assert log.min() >= 0 and log.max() <= 1_500_000_000      # the node clock ran on /clock
     assert log.max() - log.min() >= 1_400_000_000              # ... and followed the run
-    # the recorder's clock is the latest /clock it has heard: near the stamp, ahead by the
-    # recorder's lag (a few ms on an idle machine; 8 ms median seen on a busy one)
-    assert np.max(np.abs(stamps - log)) <= 500_000_000
+    # the log time is the last /clock received before the message: the plant publishes the
+    # clock of a step just before its state, so the state's own stamp, or (were the state
+    # received first) the step before's, whatever the recorder's lag
+    assert np.all((stamps - log >= 0) & (stamps - log <= 1_000_000))
+    assert np.mean(stamps == log) > 0.9
     with open(recorded[1] / 'recording.mcap', 'rb') as f:
         publish = [m.publish_time for _, c, m in make_reader(f).iter_messages(topics=['/vehicle/state'])]
+        f.seek(0)
+        file_order = [m.log_time for _, _, m in make_reader(f).iter_messages(log_time_order=False)]
     assert publish == list(stamps)                             # publish time = header stamp
+    assert file_order == sorted(file_order)                    # written in the order of receipt
 
 
 def test_analysis_metrics_equal_the_launchers(recorded):
@@ -179,6 +184,12 @@ def test_recorder_stopped_or_killed_mid_run(tmp_path):
     term_steps = [s.stamp_ns // 4_000_000 for s in term_run.snapshots]
     assert term_run.recording.complete and term_steps == list(range(term_steps[0], 1501))
     assert term_steps[0] < 750
+    # --use-sim-time: log times from the /clock it takes but, not asked for it, does not record
+    with open(tmp_path / 'term.mcap', 'rb') as f:
+        rows = [(c.topic, m.log_time, m.publish_time) for _, c, m in make_reader(f).iter_messages()]
+    assert {topic for topic, _, _ in rows} == {'/vehicle/state', '/vehicle/description'}
+    lags = np.array([stamp - log for topic, log, stamp in rows if topic == '/vehicle/state'])
+    assert np.all((lags >= 0) & (lags <= 4_000_000)) and np.mean(lags == 0) > 0.5
     kill_steps = [s.stamp_ns // 4_000_000 for s in kill_run.snapshots]
     assert kill_steps == list(range(kill_steps[0], kill_steps[0] + len(kill_steps)))
     assert 50 < len(kill_steps) and kill_steps[-1] < 1500

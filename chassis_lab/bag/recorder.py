@@ -16,6 +16,12 @@ RECORDER_PARAMS = (
     Param('exclude', '', 'regular expression of topics not to record'),
     Param('discovery_period', 0.1, 'how often to look for new topics', 's', 0.01, 60.0),
     Param('queue_depth', 5000, 'subscription history per topic', '', 1, 100000),
+    Param('take_period', 0.01, 'take the messages waiting on every topic this often (wall time), '
+          'all in one go: a fraction of the cost of a callback each', 's', 0.0002, 1.0),
+    Param('log_time', 'auto', "each message's log time: 'receipt' (the middleware's receipt "
+          "time), 'clock' (the simulation time of the last /clock received before it, as "
+          "rosbag2 records with --use-sim-time), 'auto' (clock when use_sim_time is set)",
+          choices=('auto', 'receipt', 'clock')),
     Param('chunk_size', 1 << 20, 'close a chunk at this many bytes (uncompressed)', 'B', 1024,
           1 << 30),
     Param('flush_period', 1.0, 'also close the open chunk this often (wall time): a killed '

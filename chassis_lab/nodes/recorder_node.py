@@ -3,9 +3,21 @@
 Topics are found by discovery, also those that appear later, and taken as serialized messages;
 the subscription QoS adapts to the publishers' offers as rosbag2's does. Per-topic counts go to
 diagnostics while it runs and to the log and the file when it stops (SIGINT or SIGTERM).
-"""
-import os
 
+The executor does not wait on the subscriptions: a timer takes whatever is waiting on every
+topic every ``take_period`` (10 ms) and writes it in the order of receipt. One wake-up for a
+batch costs a fraction of a callback per message, which in lockstep was most of what the
+recorder cost the graph. A message's log time is its receipt time (the middleware's), or with
+``log_time`` clock (the launcher's choice in lockstep) the simulation time of the last /clock
+received before it, found from the /clock messages in the same batches; the node then needs no
+clock subscription of its own (``use_sim_time``) and has no callback per step at all.
+"""
+from contextlib import ExitStack
+from operator import itemgetter
+import os
+import time
+
+from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from diagnostic_msgs.msg import DiagnosticArray
@@ -14,9 +26,27 @@ from .. import msgs_util as mu
 from ..bag.qos import from_rclpy, request_for
 from ..bag.recorder import RECORDER_NODE, RECORDER_PARAMS, RecordingSession, default_output
 from ..bag.topics import TopicFilter
+from ..bag.writer import cdr_stamp_ns
 from ..core.params import ParameterError, comma_list
 from .ros_params import declare_and_validate
-from .runtime import LeanNode, spin_until_shutdown, start_node
+from .runtime import LeanNode, rclpy_implementation as _rclpy, spin_until_shutdown, start_node
+
+
+CLOCK_TOPIC = '/clock'
+LOST_CHECK_PERIOD = 0.5     #: s, wall time
+
+
+class TakenByTimer(CallbackGroup):
+    """Entities the executor must not wait on or call: the recorder takes their messages."""
+
+    def can_execute(self, entity):
+        return False
+
+    def beginning_execution(self, entity):
+        return False
+
+    def ending_execution(self, entity):
+        pass
 
 
 class RecorderNode(LeanNode):
@@ -30,10 +60,21 @@ class RecorderNode(LeanNode):
             raise ParameterError(f'{output} exists; name another output or set overwrite:=true')
         self.session = RecordingSession(output, v['chunk_size'], v['compression'])
         self.skipped = set()
+        self.taken_by_timer = TakenByTimer()
+        self.subscribed = []        # (topic, subscription)
+        self.pending = []           # (receipt ns, topic, data) received while the last take ran
+        sim_time = self.get_parameter('use_sim_time').value
+        self.on_clock = v['log_time'] == 'clock' or (v['log_time'] == 'auto' and sim_time)
+        self.clock_ns = 0           # log_time clock: the last /clock received
+        # Their message_lost events, looked at every LOST_CHECK_PERIOD, not waited on: in the
+        # executor's wait set an event wakes it at every message of its topic (Fast DDS).
+        self.lost_events = []
         self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         # Wall-clock timers: on simulation time, the node clock stands still until the plant runs.
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(v['discovery_period'], self.discover, clock=wall)
+        self.create_timer(v['take_period'], self.take_waiting, clock=wall)
+        self.create_timer(LOST_CHECK_PERIOD, self.count_lost, clock=wall)
         if v['flush_period'] > 0:
             self.create_timer(v['flush_period'], self.session.writer.flush, clock=wall)
         if v['status_period'] > 0:
@@ -43,7 +84,11 @@ class RecorderNode(LeanNode):
 
     def discover(self):
         for topic, types in self.get_topic_names_and_types():
-            if topic in self.session.counts or topic in self.skipped or not self.filter.wants(topic):
+            if topic in self.session.counts or topic in self.skipped:
+                continue
+            if not self.filter.wants(topic):
+                if self.on_clock and topic == CLOCK_TOPIC and not self._taking(topic):
+                    self._take_only(topic, types)
                 continue
             publishers = self.get_publishers_info_by_topic(topic)
             if not publishers:
@@ -66,26 +111,88 @@ class RecorderNode(LeanNode):
             events = SubscriptionEventCallbacks(
                 message_lost=lambda info, t=topic: self.session.lost(t, info.total_count_change),
                 use_default_callbacks=False)
-            self.create_subscription(cls, topic, lambda data, t=topic: self.on_message(t, data),
-                                     request_for(offers, self.values['queue_depth']), raw=True,
-                                     event_callbacks=events)
+            sub = self.create_subscription(cls, topic, lambda data: None,
+                                           request_for(offers, self.values['queue_depth']),
+                                           raw=True, event_callbacks=events,
+                                           callback_group=self.taken_by_timer)
+            self.subscribed.append((topic, sub))
+            self.lost_events += sub.event_handlers
             self.get_logger().info(f'recording {topic} ({types[0]})')
+
+    def _taking(self, topic):
+        return any(t == topic for t, _ in self.subscribed)
+
+    def _take_only(self, topic, types):
+        """Take ``topic`` without recording it (/clock, for the log times, when excluded)."""
+        publishers = self.get_publishers_info_by_topic(topic)
+        if publishers and len(types) == 1:
+            offers = [from_rclpy(p.qos_profile) for p in publishers]
+            self.subscribed.append((topic, self.create_subscription(
+                mu.message_class(types[0]), topic, lambda data: None,
+                request_for(offers, self.values['queue_depth']), raw=True,
+                callback_group=self.taken_by_timer)))
 
     def _skip(self, topic, why):
         self.skipped.add(topic)
         self.get_logger().warn(f'not recording {topic}: {why}')
 
-    def on_message(self, topic, data):
-        self.session.take(topic, data, self.get_clock().now().nanoseconds)
+    def take_waiting(self, final=False):
+        """Take every message waiting and write, in the order of receipt, those received before
+        this call began; the rest (received while it ran: a later topic's may have come
+        earlier) wait for the next call, so that log times never go backwards. ``final``:
+        write them all."""
+        began = time.time_ns()
+        batch = self.pending
+        for topic, sub in self.subscribed:
+            with sub.handle:
+                while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
+                    data, info = taken
+                    batch.append((info.get('received_timestamp') or time.time_ns(), topic, data))
+        batch.sort(key=itemgetter(0))
+        keep = len(batch)
+        while not final and keep > 0 and batch[keep - 1][0] >= began:
+            keep -= 1
+        recorded = self.session.counts
+        for log_ns, topic, data in batch[:keep]:
+            if self.on_clock:
+                if topic == CLOCK_TOPIC:
+                    self.clock_ns = cdr_stamp_ns(data)
+                log_ns = self.clock_ns
+            if topic in recorded:
+                self.session.take(topic, data, log_ns)
+        self.pending = batch[keep:]
+
+    def count_lost(self):
+        """Count the messages the middleware reports lost since the last look (each event's
+        callback adds its change), with one wait set of the events, not blocking."""
+        events = self.lost_events
+        if not events:
+            return
+        with ExitStack() as held:
+            for event in events:
+                held.enter_context(event)
+            held.enter_context(self.context.handle)
+            wait_set = _rclpy.WaitSet(0, 0, 0, 0, 0, len(events), self.context.handle)
+            for event in events:
+                event.add_to_wait_set(wait_set)
+            wait_set.wait(0)
+            for event in events:
+                if event.is_ready(wait_set) and (info := event.take_data()):
+                    event.callback(info)
 
     def publish_status(self):
         values = {f'{t} received': c.received for t, c in self.session.counts.items()}
         values.update({f'{t} lost': c.lost for t, c in self.session.counts.items() if c.lost})
-        self.diag_pub.publish(mu.diagnostics_msg(self.get_clock().now().nanoseconds, RECORDER_NODE,
+        now = self.clock_ns if self.on_clock else self.get_clock().now().nanoseconds
+        self.diag_pub.publish(mu.diagnostics_msg(now, RECORDER_NODE,
                                                  mu.LEVEL_OK, 'recording', values))
 
     def close(self):
-        """Finish the file and print the counts (rclpy may be shut down by now: plain print)."""
+        """Write what is still waiting, finish the file and print the counts (rclpy may be shut
+        down by now: plain print)."""
+        self.take_waiting(final=True)
+        if self.context.ok():       # after Ctrl-C it is not: the last look was at most 0.5 s ago
+            self.count_lost()
         self.session.close()
         print('\n'.join(self.session.report() + [f'closed {self.session.path}']), flush=True)
 

@@ -352,7 +352,8 @@ def cmd_record(args):
               'overwrite': args.overwrite}
     values = {k: v for k, v in values.items() if v not in ('', False)}
     values.update(_recorder_overrides(args.overrides))
-    use_sim_time = bool(values.pop('use_sim_time', args.use_sim_time))
+    if values.pop('use_sim_time', args.use_sim_time):
+        values.setdefault('log_time', 'clock')   # from the /clock it records; no clock subscription
     checked = validate(RECORDER_PARAMS, values, RECORDER_NODE)
     try:
         re.compile(checked['exclude'])
@@ -372,8 +373,6 @@ def cmd_record(args):
         text = (str(value).lower() if isinstance(value, bool) else json.dumps(value)
                 if isinstance(value, str) else repr(value))
         ros_args += ['-p', f'{name}:={text}']
-    if use_sim_time:
-        ros_args += ['-p', 'use_sim_time:=true']
     recorder_node.main(args=ros_args)
 
 
