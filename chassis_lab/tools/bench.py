@@ -33,8 +33,9 @@ OFFLINE_RUNS = {
 #: lockstep targets, recorded, real-time factor: the ride graph (plant + LQR), the whole graph
 LOCKSTEP_TARGETS = {'ride': 2.0, 'whole': 1.0}
 #: the control rate the whole graph is measured at in real time (the highest it held with p99
-#: jitter <= 0.3 ms and no missed period here: 100 Hz gave a p99 of 1.1 ms)
-WHOLE_REALTIME_HZ = 50
+#: jitter <= 0.3 ms and no missed period here: 500 Hz gave a p99 of 0.53 ms and missed a period,
+#: 1 kHz reached 590 Hz)
+WHOLE_REALTIME_HZ = 200
 
 
 def _target(value, target, unit='x'):

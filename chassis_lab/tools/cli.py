@@ -227,7 +227,16 @@ def build_parser():
     prm.add_argument('nodes', nargs='*', metavar='NODE',
                      help='node names (default: every node): ' + ', '.join(sorted(node_schemas())))
 
-    bench = sub.add_parser('bench', help='measure offline, lockstep and real-time performance')
+    bench = sub.add_parser(
+        'bench', help='measure offline, lockstep and real-time performance',
+        description='Measure, on this machine, and print each figure beside its target: the '
+        'offline runner (ride + LQR, handling, full car, the whole graph\'s scenario) as '
+        'real-time factors, its peak memory against simulated time, the bare rclpy round-trip '
+        'rate between two processes (the yardstick of the graph), the lockstep ride graph '
+        'unrecorded and recorded and the whole graph recorded (each also as a share of that '
+        'round-trip rate, with every node\'s CPU), analysis read-back, and real time at 500 Hz '
+        'and 1 kHz (jitter, missed periods, state-to-command latency) and the whole graph in '
+        'real time. Takes about two minutes; keep the machine otherwise idle.')
     bench.add_argument('--duration', type=checks.bench_duration, default=5.0,
                        help='simulated seconds per graph measurement (default 5)')
     bench.add_argument('--json', action='store_true', help='print the results as JSON')
