@@ -202,3 +202,7 @@ def test_a_law_or_an_observer_without_a_compiled_form_takes_the_python_path():
         assert plant.run_compiled(try_laws, log, observers=try_observers) is False
         assert plant.k == 0 and len(log) == 1
     assert len(simulate.run(plant, laws, observers={'faults': numpy_fdd})) == plant.steps + 1
+    ride, ride_laws, _ = offline_setup(Scenario(SCENARIOS / 'bump_80kmh.yaml', ['duration=0.05']),
+                                       'lqr')        # an FDD on a car without wheel torques
+    log = _fresh_log(ride)
+    assert ride.run_compiled(ride_laws, log, observers={'faults': observers['faults']}) is False

@@ -419,6 +419,23 @@ class _Plant:
         """The plant's part of ``run_kernel.run_steps``' arguments, or None: no compiled run."""
         return None
 
+    def _torque_kernel_parts(self, form, observers):
+        """(law code, its arrays, the FDD observer or None, the FDD's arrays) of the torque law's
+        compiled ``form`` and the ``observers`` for ``run_kernel.run_steps``, or None where the
+        compiled run cannot take them (another law or observer, an FDD without torques)."""
+        fdd = observers.get('faults')
+        fdd_form = None if fdd is None else getattr(fdd, 'kernel_form', lambda: None)()
+        if (set(observers) - {'faults'} or (fdd is not None and fdd_form is None)
+                or (fdd is not None and 'torque' not in self.command_kinds)
+                or form[0] not in (rk.LAW_ZERO, rk.LAW_SLIDING)):
+            return None
+        code, yaw = form[:2]
+        if code == rk.LAW_ZERO:
+            yaw = (np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
+                   np.zeros((0, 0)), np.zeros(0), np.zeros(0))
+        fs, fc = fdd_form or (np.zeros(0), np.zeros(0))
+        return code, yaw, fdd, (fs, fc, np.zeros(rk.N_FDD_WORK))
+
     def run_compiled(self, laws, snapshots, progress=None, observers=None):
         """Run on from the current step to the end in ``run_kernel`` (the same numbers as
         stepping), logging each new snapshot into ``snapshots`` (which holds the current one),
@@ -428,23 +445,13 @@ class _Plant:
         forms = {kind: rk.ZERO_LAW if laws.get(kind) is None
                  else getattr(laws[kind], 'kernel_form', lambda: None)()
                  for kind in self.command_kinds}
-        observers = observers or {}
-        fdd = observers.get('faults')
-        fdd_form = None if fdd is None else getattr(fdd, 'kernel_form', lambda: None)()
-        if (any(form is None for form in forms.values()) or not compiled()
-                or set(observers) - {'faults'} or (fdd is not None and fdd_form is None)):
+        if any(form is None for form in forms.values()) or not compiled():
             return False
-        yaw_code, yaw = forms.get('torque', rk.ZERO_LAW)[:2]
-        if yaw_code not in (rk.LAW_ZERO, rk.LAW_SLIDING):
-            return False
-        model = self._kernel_model()
+        torque = self._torque_kernel_parts(forms.get('torque', rk.ZERO_LAW), observers or {})
+        model = self._kernel_model() if torque is not None else None
         if model is None:
             return False
-        if yaw_code == rk.LAW_ZERO:
-            yaw = (np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
-                   np.zeros((0, 0)), np.zeros(0), np.zeros(0))
-        fs, fc = fdd_form or (np.zeros(0), np.zeros(0))
-        fdd_arrays = (fs, fc, np.zeros(rk.N_FDD_WORK))
+        yaw_code, yaw, fdd, fdd_arrays = torque
         code, limit, hold_ns, gain = forms.get('suspension', rk.ZERO_LAW)
         law = np.array([[code, limit, hold_ns]], dtype=float)
         gain = np.zeros((4, fk.N_RIDE)) if gain is None else gain
