@@ -52,3 +52,19 @@ def test_bicycle_command_prints_the_2dof_study():
     assert m['weighted']['peak_beta'] <= 0.0349 + 1e-4
     assert m['gamma2']['peak_yaw_rate'] < m['weighted']['peak_yaw_rate'] < m['gamma1']['peak_yaw_rate']
     assert m['none']['peak_moment'] == 0.0
+
+
+def test_offline_says_which_wheels_the_fdd_flagged_and_when():
+    """chassis-lab offline of the outage scenario reports the FDD's alarm as the graph does (a
+    warning with the wheel and the time; in --json under 'faults'), and the yaw law's clipping;
+    a run without a fault flags nothing."""
+    outage = SCENARIOS / 'dry_lane_change_30ms_outage.yaml'
+    text = chassis_lab('offline', outage, '--set', 'duration=2')
+    assert text.returncode == 0, text.stderr
+    assert 'warning: rsmc: FDD rr: torque actuator failed since 1.5' in text.stderr
+    flagged = json.loads(chassis_lab('offline', outage, '--set', 'duration=2', '--json').stdout)
+    [(label, wheels)] = flagged['faults'].items()
+    assert label == 'rsmc' and list(wheels) == ['rr'] and 1.5 < wheels['rr'] < 1.6
+    clean = chassis_lab('offline', outage, '--set', 'duration=2', '--set', 'faults=', '--json')
+    assert clean.returncode == 0, clean.stderr
+    assert 'faults' not in json.loads(clean.stdout) and 'FDD' not in clean.stderr

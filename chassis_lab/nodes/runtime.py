@@ -3,6 +3,7 @@ code 2; ending with the launcher that started it) and spin until Ctrl-C or an ex
 shutdown, then clean up; and decoding an incoming message, ignoring a malformed one with a
 warning."""
 import ctypes
+import gc
 import os
 import signal
 import sys
@@ -136,13 +137,17 @@ def start_node(name, factory, refused, args=None):
     end_with_parent(name)
     rclpy.init(args=args)
     try:
-        return factory()
+        node = factory()
     except refused as e:
         text = str(e)
         text = text[len(name) + 2:] if text.startswith(f'{name}: ') else text
         print(f'{name}: error: {text}', file=sys.stderr)
         rclpy.try_shutdown()
         sys.exit(2)
+    # Everything built so far (modules, numba's code, the node) lives to the end: out of the
+    # collector's sight, so that its full collections do not scan it in the middle of a run.
+    gc.freeze()
+    return node
 
 
 def decoded(node, decode, msg, topic):

@@ -91,7 +91,7 @@ def offline_memory():
             'bytes_per_step': (p1 - p0) / ((d1 - d0) / 1e-3)}
 
 
-def graph_run(duration, mode, rate=None, record=False, whole=False):
+def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=None):
     """One graph run of the LQR bump (or, ``whole``, of the whole graph's scenario under its own
     controllers); the launcher's figures and the plant's own timing; with ``record``, also the
     recording's size and how fast analysis reads it back."""
@@ -104,7 +104,7 @@ def graph_run(duration, mode, rate=None, record=False, whole=False):
     recording = {}
     with tempfile.TemporaryDirectory() as out:
         _, _, info = run_graph(scenario, None if whole else 'lqr', mode=mode, out_dir=out,
-                               progress=False, stats=True, record=record)
+                               progress=False, stats=True, record=record, domain_id=domain_id)
         if record:
             from .analysis import load_run
             path = Path(info['recording']['path'])
@@ -136,14 +136,16 @@ def graph_run(duration, mode, rate=None, record=False, whole=False):
     return result
 
 
-def round_trip_rate():
-    """Round trips per second of a JointState between this process and an echo process."""
+def round_trip_rate(domain_id=None):
+    """Round trips per second of a JointState between this process and an echo process, in ROS
+    domain ``domain_id`` (None: a free one)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    domain = pick_domain_id(avoid=[os.environ.get('ROS_DOMAIN_ID', '')])
+    domain = (pick_domain_id(avoid=[os.environ.get('ROS_DOMAIN_ID', '')]) if domain_id is None
+              else domain_id)
     env = isolated_env(domain)
     os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')})
     echo = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.bench', 'echo'], env=env,
@@ -212,20 +214,23 @@ def main(args):
     _say(f'offline peak memory, {MEMORY_RUN[0]} for {" and ".join(f"{d:g}" for d in MEMORY_RUN[1])} s ...')
     results['offline_memory'] = offline_memory()
     _say('bare rclpy round trip between two processes ...')
-    results['rclpy_round_trip'] = round_trip_rate()
+    results['rclpy_round_trip'] = round_trip_rate(args.domain_id)
     _say(f'lockstep graph, 1 ms step, {args.duration:g} s simulated ...')
-    results['lockstep_1ms'] = graph_run(args.duration, 'lockstep')
+    results['lockstep_1ms'] = graph_run(args.duration, 'lockstep', domain_id=args.domain_id)
     _say(f'lockstep graph, 1 ms step, recorded, {args.duration:g} s simulated ...')
-    results['lockstep_1ms_recorded'] = graph_run(args.duration, 'lockstep', record=True)
+    results['lockstep_1ms_recorded'] = graph_run(args.duration, 'lockstep', record=True,
+                                                 domain_id=args.domain_id)
     _say(f'whole graph (plant, LQR, RSMC, FDD, recorder) in lockstep, {args.duration:g} s ...')
     results['whole_graph_lockstep_recorded'] = graph_run(args.duration, 'lockstep', record=True,
-                                                         whole=True)
+                                                         whole=True, domain_id=args.domain_id)
     for rate in (500, 1000):
         _say(f'real-time plant at {rate} Hz, {args.duration:g} s ...')
-        results[f'realtime_{rate}hz'] = graph_run(args.duration, 'realtime', rate)
+        results[f'realtime_{rate}hz'] = graph_run(args.duration, 'realtime', rate,
+                                                   domain_id=args.domain_id)
     _say(f'whole graph in real time at {WHOLE_REALTIME_HZ} Hz, recorded, {args.duration:g} s ...')
     results['whole_graph_realtime'] = graph_run(args.duration, 'realtime', WHOLE_REALTIME_HZ,
-                                                record=True, whole=True)
+                                                record=True, whole=True,
+                                                domain_id=args.domain_id)
     lock, rt = results['lockstep_1ms'], results['rclpy_round_trip']
     results['lockstep_vs_round_trip'] = lock['steps_per_s'] / rt['round_trips_per_s']
     for key in ('lockstep_1ms_recorded', 'whole_graph_lockstep_recorded'):

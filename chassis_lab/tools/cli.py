@@ -240,6 +240,9 @@ def build_parser():
     bench.add_argument('--duration', type=checks.bench_duration, default=5.0,
                        help='simulated seconds per graph measurement (default 5)')
     bench.add_argument('--json', action='store_true', help='print the results as JSON')
+    bench.add_argument('--domain-id', type=checks.domain_id, default=None,
+                       help='ROS domain of every graph it starts, one after the other (default: '
+                       'a free one each time, never the one in your environment)')
     parser.commands = sub.choices
     return parser
 
@@ -287,12 +290,32 @@ def cmd_offline(args):
     from ..core.simulate import run
     scenario = Scenario(args.scenario, args.overrides)
     checks.check_window(args.window, scenario.plant['duration'], 'the run')
-    results = {}
+    results, faults = {}, {}
     for label, names in _runs(args, scenario).items():
-        snapshots = run(build_plant(scenario.plant, scenario.vehicle), scenario.laws(names),
-                        observers=scenario.observers(names))
+        laws, observers = scenario.laws(names), scenario.observers(names)
+        snapshots = run(build_plant(scenario.plant, scenario.vehicle), laws, observers=observers)
         results[label] = (snapshots, run_metrics(scenario.plant, scenario.vehicle, snapshots))
-    _report(args, scenario, results, {})
+        faults[label] = _offline_notes(label, laws, observers, quiet=args.json)
+    _report(args, scenario, results, {'faults': faults} if any(faults.values()) else {})
+
+
+def _offline_notes(label, laws, observers, quiet):
+    """What the graph's nodes would report at the end, from the offline run's laws and FDD: the
+    wheels the FDD flagged (warnings) and the yaw law's clipping. Returns {wheel: alarm stamp s}."""
+    from ..core.fdd import wheel_statuses
+    flagged = {}
+    if 'faults' in observers:
+        verdict = observers['faults'].verdict
+        for i, (wheel, failed, message, _) in enumerate(wheel_statuses(verdict)):
+            if failed:
+                flagged[wheel] = verdict.since[i] * 1e-9
+                if not quiet:
+                    print(f'warning: {label}: FDD {wheel}: {message}', file=sys.stderr)
+    clipped = getattr(laws.get('torque'), 'saturated', 0)
+    if clipped and not quiet:
+        print(f'note: {label}: the yaw law clipped {clipped} commands at its limit',
+              file=sys.stderr)
+    return flagged
 
 
 def cmd_run(args):
@@ -330,8 +353,8 @@ def cmd_run(args):
         for name, info in runs.items():
             where = (f"recording {info['recording']['path']}, report {info['recording']['report']}"
                      if args.record else f"run folder {info['run_dir']}")
-            print(f"{name}: {where}  ({info['wall_s']:.1f} s wall, "
-                  f"{info['real_time_factor']:.2f}x real time)")
+            print(f"{name}: {where}  ({info['wall_s']:.1f} s wall, {info['startup_s']:.1f} s of "
+                  f"it start-up; the run {info['real_time_factor']:.2f}x real time)")
         if 'report' in extra:
             print(f"comparison report: {extra['report']}")
 

@@ -103,12 +103,16 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         # command_timeout, which it reports): the run goes on and says so. In lockstep the plant
         # would wait for the dead node's answers: the run ends at once, with the node's log.
         realtime = plant_values['mode'] == 'realtime'
+        first_state = None                   # when the run proper began: its first state
         while plant.poll() is None:
             executor.spin_once(timeout_sec=0.05)
             now = time.monotonic()
+            if first_state is None and observer.received:
+                first_state = now
             if now >= next_check:            # bookkeeping twice a second, not per message
                 next_check = now + 0.5
-                ticker.show(observer.received, published, now - started)
+                if first_state is not None:
+                    ticker.show(observer.received, published, now - first_state)
                 if realtime:
                     _note_exits(procs, exited, observer.received * scenario.plant['duration']
                                 / max(published - 1, 1))
@@ -119,7 +123,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         while observer.received < published and time.monotonic() < drain_until:
             executor.spin_once(timeout_sec=0.05)
         ticker.done()
-        wall = time.monotonic() - started
+        end = time.monotonic()
+        wall, startup = end - started, (first_state or end) - started
         if plant.returncode != 0:
             raise RunError(f'plant_node exited with code {plant.returncode}:\n'
                            + procs.log_tail(PLANT_NODE))
@@ -141,8 +146,9 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         signal.signal(signal.SIGTERM, previous)
 
     metrics = run_metrics(scenario.plant, scenario.vehicle, snapshots)
-    info = {'run_dir': str(out), 'domain_id': domain, 'wall_s': wall,
-            'real_time_factor': scenario.plant['duration'] / wall, 'cpu_s': cpu,
+    info = {'run_dir': str(out), 'domain_id': domain, 'wall_s': wall, 'startup_s': startup,
+            'real_time_factor': scenario.plant['duration'] / max(wall - startup, 1e-9),
+            'cpu_s': cpu,
             'exited_during_run': exited}
     if stats and stats_path.exists():
         info['plant'] = json.loads(stats_path.read_text())
@@ -211,8 +217,8 @@ def _report_recording(path, label, states):
         if status.level >= 1:     # WARN or ERROR: a condition of the run the user must know
             print(f'warning: {name}: {status.message}', file=sys.stderr)
         if name != PLANT_NODE and int(values.get('saturated', 0) or 0):
-            print(f"note: {name} clipped {values['saturated']} commands at its limit",
-                  file=sys.stderr)
+            print(f"note: {name} clipped {values['saturated']} commands at its limit by its "
+                  'last status (it reports once a simulated second)', file=sys.stderr)
     missing = states - len(run.snapshots)
     if missing or dropped or not run.recording.complete:
         print('; '.join([f'warning: the recording misses {missing} of {states} states',
