@@ -378,12 +378,13 @@ def test_fdd_node_waits_for_late_commands_in_lockstep(tmp_path):
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     with graph_node('fdd_feeder') as (node, ex), node_processes(tmp_path, sections) as (procs, params):
         verdicts = []
-        node.create_subscription(JointState, 'fdd/faults', verdicts.append, qos)
+        answers = node.create_subscription(JointState, 'fdd/faults', verdicts.append, qos)
         states = node.create_publisher(JointState, 'vehicle/state', qos)
         torques = node.create_publisher(JointState, 'dyc/torque_cmd', qos)
         procs.start('fdd_node', [params])
+        # matched both ways (not only seen in the graph): else its first verdict can be lost
         assert spin_until(ex, lambda: states.get_subscription_count() and torques.get_subscription_count()
-                          and node.count_publishers('fdd/faults'), 20)
+                          and answers.get_publisher_count(), 20)
         for snap in snaps:
             states.publish(codec.encode(snap))
         assert spin_until(ex, lambda: verdicts, 20)     # state 0 needs no command ...

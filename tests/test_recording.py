@@ -214,13 +214,14 @@ def test_controller_rerun_on_recording_answers_as_in_the_run(recorded, tmp_path)
     procs = NodeProcesses(tmp_path / 'logs', isolated_env(os.environ['ROS_DOMAIN_ID']))
     with graph_node('rerun_listener') as (node, executor):
         got = []
-        node.create_subscription(JointState, 'suspension/force_cmd',
+        listening = node.create_subscription(JointState, 'suspension/force_cmd',
                                  lambda m: got.append((m.header.stamp.sec * 10**9
                                                        + m.header.stamp.nanosec, list(m.effort))),
                                  QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE))
         try:
             procs.start('suspension_lqr_node', [out / 'params.yaml'])
-            assert spin_until(executor, lambda: node.count_publishers('suspension/force_cmd'), 20)
+            # matched (not only seen in the graph): else its first commands can be lost
+            assert spin_until(executor, lambda: listening.get_publisher_count(), 20)
             replay = chassis_lab_process('replay', out / 'recording.mcap', '--topics', 'vehicle/state',
                                          '--wait-for', 'vehicle/state', '--quiet',
                                          stderr=subprocess.PIPE)

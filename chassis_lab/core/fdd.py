@@ -333,6 +333,11 @@ class WheelFddKernel(WheelFdd):
                              self.torque_limit, params.R_w, params.I_w, slip.speed_floor,
                              0.0 if slip.kinematics == 'thesis' else 1.0, *self._positions[0],
                              *self._positions[1], *B, *C, *D, *E], dtype=float)
+        # numba loads (or compiles) the kernel now, not at a real-time run's first state
+        scratch, omega, v = self._fs.copy(), np.full(4, 60.0), 20.0
+        for stamp in (0.0, 1e6):
+            yk.fdd_update(scratch, self._fc, stamp, omega, v, 0.0, 0.0, 0.0, np.ones(4),
+                          np.zeros(4), np.zeros(4))
 
     def reset(self):
         fs = self._fs
