@@ -32,10 +32,11 @@ OFFLINE_RUNS = {
 }
 #: lockstep targets, recorded, real-time factor: the ride graph (plant + LQR), the whole graph
 LOCKSTEP_TARGETS = {'ride': 2.0, 'whole': 1.0}
-#: the control rate the whole graph is measured at in real time (the highest it held with p99
-#: jitter <= 0.3 ms and no missed period here: 500 Hz gave a p99 of 0.53 ms and missed a period,
-#: 1 kHz reached 590 Hz)
-WHOLE_REALTIME_HZ = 200
+#: the control rate the whole graph is measured at in real time: the highest it held here with
+#: p99 jitter <= 0.3 ms and no missed period in every run (p99 0.04-0.11 ms); 200 Hz held p99
+#: 0.11 ms at the machine's fast hours and 0.5-1.0 ms at its slow ones, 500 Hz 0.53 ms, and
+#: 1 kHz reached 590 Hz
+WHOLE_REALTIME_HZ = 100
 
 
 def _target(value, target, unit='x'):
