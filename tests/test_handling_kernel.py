@@ -18,7 +18,7 @@ import pytest
 
 from chassis_lab.core import handling as hm
 from chassis_lab.core import handling_kernel as hk
-from chassis_lab.core import jit
+from chassis_lab.core import jit, kernels
 from chassis_lab.core.handling import THESIS_HANDLING as P
 
 needs_numba = pytest.mark.skipif(hk.numba is None, reason='numba is not installed')
@@ -231,8 +231,10 @@ def test_python_hypot():
     pairs += [(0.0, 0.0), (-0.0, 3.0), (3.0, 4.0), (1e-310, 3e-310), (5e-324, 0.0),
               (1e300, 1e300), (math.inf, 1.0), (-math.inf, math.nan), (math.nan, 1.0)]
     for a, b in pairs:
-        got, want = hk._py_hypot(a, b), math.hypot(a, b)
+        got, want = kernels.py_hypot(a, b), math.hypot(a, b)
         assert got == want or (math.isnan(got) and math.isnan(want)), (a, b)
+        signed, want = kernels.signed_speed(a, b), math.copysign(want, a)
+        assert signed == want or (math.isnan(signed) and math.isnan(want)), (a, b)
 
 
 @needs_numba

@@ -174,11 +174,10 @@ class SlidingModeYawKernel(SlidingModeYaw):
                              friction_bound, *hm.static_loads(params)], dtype=float)
         super().__init__(params, dynamics, reference, gains, limit, reliable, friction_bound)
         # numba loads (or compiles) the kernel now, not at a real-time run's first state
-        h, mu, alarm, delivered = self._inputs
+        idle = np.zeros(4)
         yk.smc_command(self._ls.copy(), self._lc, self._rs.copy(), self._rc,
-                       hm.straight_running(params, 20.0), 0.0, 0.0, np.ones(4), 0.0, alarm,
-                       delivered, True, dynamics._c, dynamics._w.copy(), np.zeros(4),
-                       np.zeros(yk.N_OUT))
+                       hm.straight_running(params, 20.0), 0.0, 0.0, np.ones(4), 0.0, idle, idle,
+                       True, dynamics._c, dynamics._w.copy(), np.zeros(4), np.zeros(yk.N_OUT))
 
     def reset(self):
         super().reset()

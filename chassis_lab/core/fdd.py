@@ -306,14 +306,20 @@ class WheelFdd:
         return self.verdict
 
     def _verdict(self, stamp_ns):
-        time, cc, ca = self._sums[0]
+        return self._make_verdict(stamp_ns, self.residual, self.scale, self.alarm, self.since,
+                                  self._sums[0], self._delivered)
+
+    def _make_verdict(self, stamp_ns, residual, scale, alarm, since, sums, delivered):
+        """The :class:`Verdict` of the FDD's state: ``sums`` the estimate's (Σh, ΣT², ΣT T̂)."""
+        time, cc, ca = sums
         valid = cc > 0.0
         eps = np.where(valid, ca / np.where(valid, cc, 1.0), np.nan)
-        return Verdict(stamp_ns=int(stamp_ns), residual=self.residual.copy(),
-                       scale=self.scale.copy(), alarm=tuple(self.alarm.tolist()),
-                       since=self.since, effectiveness=eps,
+        return Verdict(stamp_ns=int(stamp_ns), residual=np.array(residual, dtype=float),
+                       scale=np.array(scale, dtype=float),
+                       alarm=tuple(bool(a) for a in alarm), since=tuple(since),
+                       effectiveness=eps,
                        effectiveness_valid=tuple((time >= self.settings.min_time - 1e-12).tolist()),
-                       delivered=self._delivered.copy())
+                       delivered=np.array(delivered, dtype=float))
 
 
 class WheelFddKernel(WheelFdd):
@@ -363,16 +369,11 @@ class WheelFddKernel(WheelFdd):
         fs = self._fs
 
         def part(at):
-            return fs[at:at + 4].copy()
-        time, cc, ca = fs[yk.F_SUMS:yk.F_SUMS + 12].reshape(3, 4)
-        valid = cc > 0.0
-        return Verdict(stamp_ns=int(stamp_ns), residual=part(yk.F_RESIDUAL),
-                       scale=part(yk.F_SCALE), alarm=tuple((part(yk.F_ALARM) != 0.0).tolist()),
-                       since=tuple(None if t < 0.0 else int(t) for t in fs[yk.F_SINCE:][:4]),
-                       effectiveness=np.where(valid, ca / np.where(valid, cc, 1.0), np.nan),
-                       effectiveness_valid=tuple((time >= self.settings.min_time
-                                                  - 1e-12).tolist()),
-                       delivered=part(yk.F_DELIVERED))
+            return fs[at:at + 4]
+        return self._make_verdict(
+            stamp_ns, part(yk.F_RESIDUAL), part(yk.F_SCALE), part(yk.F_ALARM) != 0.0,
+            (None if t < 0.0 else int(t) for t in part(yk.F_SINCE)),
+            fs[yk.F_SUMS:yk.F_SUMS + 12].reshape(3, 4), part(yk.F_DELIVERED))
 
     def kernel_form(self):
         """(state, constants) for the compiled run."""

@@ -29,7 +29,7 @@ from . import handling as hm
 from . import tyre
 from .integrate import integrate
 from .jit import enabled as numba_available, jit as _jit, numba
-from .kernels import maximum as _maximum, py_hypot as _py_hypot
+from .kernels import maximum as _maximum, signed_speed as _signed_speed
 
 __all__ = ['HandlingKernel', 'NumpyHandling', 'handling_dynamics', 'numba_available',
            'MAX_SUBSTEPS']
@@ -183,7 +183,7 @@ def _tyre_fx_fy(kappa, alpha, w, i, c):
 def _tyre_forces(x, cos_s, sin_s, c, w):
     """handling.tyre_state's forces at ``x``: wheel frame into rows W_FX, W_FY of ``w``, body
     frame into W_FXB, W_FYB (columns 0..3)."""
-    v_cg = math.copysign(_py_hypot(x[0], x[1]), x[0])
+    v_cg = _signed_speed(x[0], x[1])
     for i in range(4):
         _wheel_forces(x, cos_s, sin_s, c, w, i, v_cg)
 
@@ -251,7 +251,7 @@ def _stiffest_rate(x, cos_s, sin_s, torque, c, w):
     vx, vy, r = x[0], x[1], x[2]
     floor, R_w = c[FLOOR], c[R_W]
     thesis = c[KIN] == 0.0
-    v_cg = math.copysign(_py_hypot(vx, vy), vx)
+    v_cg = _signed_speed(vx, vy)
     any_held = False
     for i in range(4):
         if thesis:
@@ -377,7 +377,7 @@ def _yaw_terms(x, steer, steer_rate, fz, mu, c, w, g):
     # The differences in the steering (the front tyres' forces) and in one wheel's speed (its
     # tyre's) work out only those wheels again, the others' forces in ``w`` being those at x:
     # the sums are the same numbers as from all four worked out again.
-    v_cg = math.copysign(_py_hypot(x[0], x[1]), x[0])
+    v_cg = _signed_speed(x[0], x[1])
     base = np.empty((4, 4))
     for r in range(4):
         for i in range(4):

@@ -134,6 +134,13 @@ def py_hypot(x, y):
 
 
 @jit
+def signed_speed(v_x, v_y):
+    """|v| signed as v_x (a car going backwards has a negative speed): the thesis' rolling
+    speed of every wheel, ``math.copysign(math.hypot(v_x, v_y), v_x)`` to the bit."""
+    return math.copysign(py_hypot(v_x, v_y), v_x)
+
+
+@jit
 def pursuit(X, Y, psi, v, grid, cells, points, seg, length, unit, s, loop_from, params):
     """``drivers.PurePursuit.steer`` at the pose (X, Y, psi) and speed ``v``: the rear axle's
     nearest path point among the segments of its grid cell (``grid``: cell origin, cells in x

@@ -429,12 +429,7 @@ class _Plant:
                 or (fdd is not None and 'torque' not in self.command_kinds)
                 or form[0] not in (rk.LAW_ZERO, rk.LAW_SLIDING)):
             return None
-        code, yaw = form[:2]
-        if code == rk.LAW_ZERO:
-            yaw = (np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
-                   np.zeros((0, 0)), np.zeros(0), np.zeros(0))
-        fs, fc = fdd_form or (np.zeros(0), np.zeros(0))
-        return code, yaw, fdd, (fs, fc, np.zeros(rk.N_FDD_WORK))
+        return form[0], rk.yaw_arrays(form), fdd, rk.fdd_arrays(fdd_form)
 
     def run_compiled(self, laws, snapshots, progress=None, observers=None):
         """Run on from the current step to the end in ``run_kernel`` (the same numbers as

@@ -101,6 +101,22 @@ W_F_HAT, W_DEMAND, W_ALARM, W_DELIVERED = 0, 4, 8, 12
 N_FDD_WORK = 16
 
 
+def yaw_arrays(form):
+    """``run_steps``' ``yaw`` argument of a torque law's ``kernel_form()``: the sliding-mode
+    law's arrays, or empty ones for no yaw law."""
+    if form[0] == LAW_SLIDING:
+        return form[1]
+    return (np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 0)),
+            np.zeros(0), np.zeros(0))
+
+
+def fdd_arrays(form):
+    """``run_steps``' ``fdd`` argument of the FDD's ``kernel_form()`` (None: no FDD), with a
+    fresh work array."""
+    fs, fc = form or (np.zeros(0), np.zeros(0))
+    return fs, fc, np.zeros(N_FDD_WORK)
+
+
 @jit
 def _yaw_and_fdd(yaw, use_fdd, fdd, k, stamp, h, steer, mu, brake_now, torque_cmd):
     """The yaw law's torque for snapshot k into ``torque_cmd`` (returns how many wheels it holds

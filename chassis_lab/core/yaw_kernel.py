@@ -17,7 +17,7 @@ import numpy as np
 from . import handling as hm
 from .handling_kernel import _yaw_terms
 from .jit import jit
-from .kernels import py_hypot
+from .kernels import signed_speed
 from .ride import GRAVITY
 
 _VX, _VY, _R, _OMEGA = hm.VX, hm.VY, hm.YAW_RATE, hm.OMEGA.start
@@ -238,7 +238,7 @@ N_FDD_CONSTANTS = 37
 def fdd_tyre_force(fc, omega, v_x, v_y, yaw_rate, steer, mu, out):
     """``WheelFdd.tyre_force`` for pure slip into ``out``."""
     R_w, floor = fc[FC_R_W], fc[FC_SPEED_FLOOR]
-    thesis = math.copysign(py_hypot(v_x, v_y), v_x)
+    thesis = signed_speed(v_x, v_y)
     for i in range(4):
         if fc[FC_KINEMATICS] == 0.0:
             rolling = thesis

@@ -111,13 +111,17 @@ class RecorderNode(LeanNode):
             events = SubscriptionEventCallbacks(
                 message_lost=lambda info, t=topic: self.session.lost(t, info.total_count_change),
                 use_default_callbacks=False)
-            sub = self.create_subscription(cls, topic, lambda data: None,
-                                           request_for(offers, self.values['queue_depth']),
-                                           raw=True, event_callbacks=events,
-                                           callback_group=self.taken_by_timer)
-            self.subscribed.append((topic, sub))
-            self.lost_events += sub.event_handlers
+            self.lost_events += self._subscribe(topic, cls, offers, events).event_handlers
             self.get_logger().info(f'recording {topic} ({types[0]})')
+
+    def _subscribe(self, topic, cls, offers, events=None):
+        """Subscribe to ``topic`` for :meth:`take_waiting` (no executor waits on it), with the
+        QoS that suits the publishers' ``offers``."""
+        sub = self.create_subscription(cls, topic, lambda data: None,
+                                       request_for(offers, self.values['queue_depth']), raw=True,
+                                       event_callbacks=events, callback_group=self.taken_by_timer)
+        self.subscribed.append((topic, sub))
+        return sub
 
     def _taking(self, topic):
         return any(t == topic for t, _ in self.subscribed)
@@ -126,11 +130,8 @@ class RecorderNode(LeanNode):
         """Take ``topic`` without recording it (/clock, for the log times, when excluded)."""
         publishers = self.get_publishers_info_by_topic(topic)
         if publishers and len(types) == 1:
-            offers = [from_rclpy(p.qos_profile) for p in publishers]
-            self.subscribed.append((topic, self.create_subscription(
-                mu.message_class(types[0]), topic, lambda data: None,
-                request_for(offers, self.values['queue_depth']), raw=True,
-                callback_group=self.taken_by_timer)))
+            self._subscribe(topic, mu.message_class(types[0]),
+                            [from_rclpy(p.qos_profile) for p in publishers])
 
     def _skip(self, topic, why):
         self.skipped.add(topic)
