@@ -102,8 +102,8 @@ def test_lockstep_plant_over_topics_matches_offline_and_survives_bad_commands(tm
 
 
 def test_realtime_plant_holds_commands_and_goes_passive_on_timeout(tmp_path):
-    _, sections = plant_sections('duration=1.0', 'road.type=flat', mode='realtime',
-                                 realtime_rate=200.0, command_timeout=0.05, diagnostics_rate=20.0)
+    _, sections = plant_sections('duration=1.2', 'road.type=flat', mode='realtime',
+                                 realtime_rate=200.0, command_timeout=0.25, diagnostics_rate=20.0)
     states = []
     with graph_node('test_rt') as (node, ex), node_processes(tmp_path, sections) as (procs, params):
         pub = node.create_publisher(JointState, 'suspension/force_cmd', QOS)
@@ -113,7 +113,7 @@ def test_realtime_plant_holds_commands_and_goes_passive_on_timeout(tmp_path):
         def on_state(msg):
             states.append(msg)
             stamp = mu.time_to_ns(msg.header.stamp)
-            if stamp < 300_000_000:                      # answer for 0.3 s, then fall silent
+            if stamp < 500_000_000:                      # answer for 0.5 s, then fall silent
                 pub.publish(mu.encode_corner_command(stamp, [100.0] * 4))
         node.create_subscription(JointState, 'vehicle/state', on_state, QOS)
         plant = procs.start('plant_node', [params])
@@ -123,17 +123,19 @@ def test_realtime_plant_holds_commands_and_goes_passive_on_timeout(tmp_path):
 
     snaps = sorted((mu.decode_state(m) for m in states), key=lambda s: s.stamp_ns)
     assert np.all(np.diff([s.stamp_ns for s in snaps]) == 5_000_000)    # 200 Hz, 5 substeps
-    held = [s for s in snaps if 50_000_000 < s.stamp_ns < 300_000_000]
+    # the timeout is long beside the 5 ms period so that a test process descheduled for a while
+    # on a loaded machine does not count as silence (0.05 s was once too short in CI)
+    held = [s for s in snaps if 50_000_000 < s.stamp_ns < 500_000_000]
     assert held and all(np.all(s.u == 100.0) for s in held)
-    late = [s for s in snaps if s.stamp_ns > 400_000_000]                # 0.3 s + timeout + slack
+    late = [s for s in snaps if s.stamp_ns > 900_000_000]                # 0.5 s + timeout + slack
     assert late and all(np.all(s.u == 0.0) for s in late)
     final = [s for d in diags for s in d.status if s.message.startswith('finished')][-1]
     assert int({kv.key: kv.value for kv in final.values}['timeouts']) > 0
     # passive actuators are a warning naming the topic, not 'running' at level OK
     running = [(mu.time_to_ns(d.header.stamp), s) for d in diags for s in d.status
                if s.message.startswith('running')]
-    answered = [s for t, s in running if 100_000_000 <= t <= 300_000_000]
-    silent = [s for t, s in running if t >= 400_000_000] + [final]
+    answered = [s for t, s in running if 100_000_000 <= t <= 500_000_000]
+    silent = [s for t, s in running if t >= 900_000_000] + [final]
     assert answered and all(s.level == mu.LEVEL_OK for s in answered)
     assert silent and all(s.level == mu.LEVEL_WARN and 'actuators passive' in s.message
                           and 'suspension/force_cmd' in s.message for s in silent)
