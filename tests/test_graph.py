@@ -292,11 +292,17 @@ def test_rsmc_with_fdd_through_the_graph_equals_offline(tmp_path):
     assert all(s.torque[3] == 0.0 for s in graph if s.t > 1.5005)
 
 
-def test_whole_graph_on_the_full_car_equals_offline(tmp_path):
+TWO_CONTAINERS = [['plant_node', 'suspension_lqr_node'], ['fdd_node', 'yaw_smc_node']]
+
+
+@pytest.mark.parametrize('compose', [(), TWO_CONTAINERS], ids=['a process per node',
+                                                               'two containers'])
+def test_whole_graph_on_the_full_car_equals_offline(tmp_path, compose):
     """Every node at once, from the scenario alone: the full car on a rough road in the lane
     change with the rear-right outage, under suspension_lqr_node, yaw_smc_node (rsmc), fdd_node
-    and recorder_node. Ride and handling states and both commands equal the offline runner's to
-    1e-9; the recording is complete; the FDD flags rr; nothing is left running."""
+    and recorder_node, each in its own process or in two containers. Ride and handling states
+    and both commands equal the offline runner's to 1e-9; the recording is complete; the FDD
+    flags rr; nothing is left running."""
     from chassis_lab.core import simulate
     from chassis_lab.tools.analysis import load_run
     from chassis_lab.tools.launcher import run_graph
@@ -304,7 +310,10 @@ def test_whole_graph_on_the_full_car_equals_offline(tmp_path):
     scenario = Scenario(SCENARIOS / 'full_graph_iso3888_rough_outage.yaml', ['duration=4.0'])
     out = tmp_path / 'whole'
     graph, metrics, info = run_graph(scenario, domain_id=int(domain()), progress=False,
-                                     out_dir=out)
+                                     out_dir=out, compose=compose)
+    assert sorted(map(sorted, info['processes'].values())) == sorted(
+        map(sorted, compose or [[n] for n in ('plant_node', 'suspension_lqr_node', 'fdd_node',
+                                              'yaw_smc_node')]))
     plant, laws, observers = offline_setup(scenario)
     assert sorted(laws) == ['suspension', 'torque'] and list(observers) == ['faults']
     offline = simulate.run(plant, laws, observers=observers)

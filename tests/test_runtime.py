@@ -24,14 +24,27 @@ def context():
     rclpy.try_shutdown(context=ctx)
 
 
+class _CountedWaitSet:
+    """A WaitSet that counts its waits in ``waits``."""
+
+    def __init__(self, waits, real):
+        self._waits, self._real = waits, real
+
+    def wait(self, timeout):
+        self._waits.append(1)
+        return self._real.wait(timeout)
+
+    def __getattr__(self, name):
+        return getattr(self._real, name)
+
+
 def _counting_waits(monkeypatch):
-    """Count the wait sets LeanExecutor builds (one per wait)."""
+    """Count LeanExecutor's own waits."""
     made = []
     real = runtime.rclpy_implementation
 
     def wait_set(*args):
-        made.append(1)
-        return real.WaitSet(*args)
+        return _CountedWaitSet(made, real.WaitSet(*args))
     monkeypatch.setattr(runtime, 'rclpy_implementation',
                         SimpleNamespace(WaitSet=wait_set, RCLError=real.RCLError))
     return made

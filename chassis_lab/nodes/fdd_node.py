@@ -15,7 +15,7 @@ from ..core.fdd import build_fdd, wheel_statuses
 from ..core.params import ParameterError
 from ..core.timing import SimTimeSchedule
 from .ros_params import declare_and_validate
-from .runtime import LeanNode, decoded, spin_until_shutdown, start_node
+from .runtime import LeanNode, NodeEntry, decoded, run_nodes
 
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: real time (``command_wait`` false): states waiting for a command beyond which the FDD goes on
@@ -101,9 +101,11 @@ class FddNode(LeanNode):
         self.diag_pub.publish(array)
 
 
+ENTRY = NodeEntry(FDD_NODE, FddNode, (ParameterError, ValueError))
+
+
 def main(args=None):
-    node = start_node(FDD_NODE, FddNode, (ParameterError, ValueError), args)
-    spin_until_shutdown(node)
+    run_nodes([ENTRY], args)
 
 
 if __name__ == '__main__':

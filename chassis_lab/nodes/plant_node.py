@@ -3,7 +3,6 @@ every step, display views at display_rate and diagnostics; takes suspension/forc
 dyc/torque_cmd as its model needs. Lockstep or real time (docs/architecture.md).
 """
 import json
-import sys
 import time
 
 import rclpy
@@ -23,7 +22,7 @@ from ..core.lockstep import LockstepGate
 from ..core.scenario import PLANT_NODE, PLANT_PARAMS, build_plant, required_commands, substeps
 from ..core.timing import SimTimeSchedule, latency_summary, period_stats
 from .ros_params import declare_and_validate
-from .runtime import SPIN_ERRORS, LeanExecutor, LeanNode, interrupted, start_node
+from .runtime import LeanNode, NodeEntry, run_nodes
 
 # A short writer history keeps Fast DDS piggybacking heartbeats, so acknowledgements (and the
 # final wait for them) are prompt; subscribers buffer in their own, deeper, history.
@@ -132,7 +131,8 @@ class PlantNode(LeanNode):
     def incomplete(self):
         """What the start still waits for: a publisher on every required command topic, enough
         vehicle/state subscribers, the named nodes among them, and each named recorder on every
-        topic this node publishes (so that it misses no first message)."""
+        topic this node publishes or waits for (so that it misses no first message, also of a
+        controller started with this node in one process)."""
         v, out = self.values, []
         out += [f'no publisher on {t}' for t in self.topics + self.answers
                 if self.count_publishers(t) == 0]
@@ -140,7 +140,7 @@ class PlantNode(LeanNode):
         if count < v['min_state_subscribers']:
             out.append(f'{count} of {v["min_state_subscribers"]} vehicle/state subscribers')
         listeners = {}
-        for topic in [p.topic_name for p in self.own_pubs]:
+        for topic in [p.topic_name for p in self.own_pubs] + self.topics + self.answers:
             listeners[topic] = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
         out += [f'{n} does not subscribe to vehicle/state' for n in comma_list(v['state_subscribers'])
                 if n not in listeners[self.state_pub.topic_name]]
@@ -318,18 +318,11 @@ class PlantNode(LeanNode):
         self.finish(1, mu.LEVEL_ERROR, reason)
 
 
+ENTRY = NodeEntry(PLANT_NODE, PlantNode, (ParameterError, ValueError))
+
+
 def main(args=None):
-    node = start_node(PLANT_NODE, PlantNode, (ParameterError, ValueError), args)
-    try:
-        rclpy.spin_until_future_complete(node, node.done, executor=LeanExecutor())
-        code = node.done.result() if node.done.done() else 1
-    except SPIN_ERRORS as e:
-        if not interrupted(e):
-            raise
-        code = 130
-    node.destroy_node()
-    rclpy.try_shutdown()
-    sys.exit(code)
+    run_nodes([ENTRY], args)
 
 
 if __name__ == '__main__':

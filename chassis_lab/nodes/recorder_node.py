@@ -29,7 +29,7 @@ from ..bag.topics import TopicFilter
 from ..bag.writer import cdr_stamp_ns
 from ..core.params import ParameterError, comma_list
 from .ros_params import declare_and_validate
-from .runtime import LeanNode, rclpy_implementation as _rclpy, spin_until_shutdown, start_node
+from .runtime import LeanNode, NodeEntry, rclpy_implementation as _rclpy, run_nodes
 
 
 CLOCK_TOPIC = '/clock'
@@ -198,9 +198,11 @@ class RecorderNode(LeanNode):
         print('\n'.join(self.session.report() + [f'closed {self.session.path}']), flush=True)
 
 
+ENTRY = NodeEntry(RECORDER_NODE, RecorderNode, (ParameterError, OSError))
+
+
 def main(args=None):
-    node = start_node(RECORDER_NODE, RecorderNode, (ParameterError, OSError), args)
-    spin_until_shutdown(node, on_exit=node.close)
+    run_nodes([ENTRY], args)
 
 
 if __name__ == '__main__':

@@ -2,11 +2,13 @@
 code 2; ending with the launcher that started it) and spin until Ctrl-C or an external
 shutdown, then clean up; and decoding an incoming message, ignoring a malformed one with a
 warning."""
+from dataclasses import dataclass
 import ctypes
 import gc
 import os
 import signal
 import sys
+from typing import Callable
 
 import rclpy
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -37,6 +39,41 @@ class LeanNode(Node):
         return super().create_subscription(*args, event_callbacks=events, **kwargs)
 
 
+class _WaitPlan:
+    """What :class:`LeanExecutor` waits on for one set of entities, and its wait set."""
+
+    def __init__(self, executor, nodes):
+        def executable(entities):
+            return [e for n in nodes for e in entities(n) if executor.can_execute(e)]
+        self.timers = executable(lambda n: n.timers)
+        self.subs = executable(lambda n: n.subscriptions)
+        self.services = executable(lambda n: n.services)
+        self.handles = ([s.handle for s in self.subs], [t.handle for t in self.timers],
+                        [s.handle for s in self.services])
+        self.others = [e for n in nodes for e in (*n.clients, *n.guards, *n.waitables)]
+        self.guards = (executor._guard, executor._sigint_gc)
+        self.context = executor._context
+        self._wait_set = None
+
+    @property
+    def wait_set(self):
+        """Made at the first wait on this path (a node that spins through rclpy's needs none)."""
+        if self._wait_set is None:
+            self._wait_set = rclpy_implementation.WaitSet(
+                len(self.subs), len(self.guards), len(self.timers), 0, len(self.services), 0,
+                self.context.handle)
+        return self._wait_set
+
+
+def _entity_key(nodes):
+    """What the nodes' sets of entities are, cheaply: how many of each kind and the last one
+    made (a node's entities are created and destroyed through it, which changes one or the
+    other)."""
+    return tuple((len(e), id(e[-1]) if e else 0) for n in nodes
+                 for e in (n._subscriptions, n._timers, n._services, n._clients, n._guards,
+                           n._Node__waitables))
+
+
 class LeanExecutor(SingleThreadedExecutor):
     """A single-threaded executor that waits once per wake-up and then calls every ready timer,
     subscription and service of its nodes in place, in that order.
@@ -48,31 +85,39 @@ class LeanExecutor(SingleThreadedExecutor):
     itself (tasks, clients, guard conditions of a node, waitables such as QoS event handlers)
     goes through rclpy's own path for that wake-up, as do ``spin_until_future_complete``'s
     timeouts. Signals end it as they end rclpy's (ExternalShutdownException).
+
+    The entities to wait on and their wait set are kept from one wait to the next while the
+    nodes' entities stay the same (a callback group's choice is fixed when nothing runs on
+    rclpy's path: our groups either always take part or never, ``TakenByTimer``).
     """
+
+    _plan_key, _plan_cache = None, None
+
+    def _plan(self, nodes):
+        key = _entity_key(nodes)
+        if key != self._plan_key:
+            self._plan_key, self._plan_cache = key, _WaitPlan(self, nodes)
+        return self._plan_cache
 
     def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False):
         nodes = self.get_nodes()
+        plan = self._plan(nodes)
         if (self._tasks or isinstance(timeout_sec, TimeoutObject)
-                or any(any(map(self.can_execute, (*n.clients, *n.guards, *n.waitables)))
-                       for n in nodes)):
+                or any(map(self.can_execute, plan.others))):
             return super()._spin_once_impl(timeout_sec, wait_condition)
         if wait_condition():
             return
-        timers = [t for n in nodes for t in n.timers if self.can_execute(t)]
-        subs = [s for n in nodes for s in n.subscriptions if self.can_execute(s)]
-        services = [s for n in nodes for s in n.services if self.can_execute(s)]
-        guards = (self._guard, self._sigint_gc)
+        timers, subs, services, wait_set = plan.timers, plan.subs, plan.services, plan.wait_set
+        sub_handles, timer_handles, service_handles = plan.handles
         # No entity is destroyed while this one thread waits: their handles are not held.
-        wait_set = rclpy_implementation.WaitSet(len(subs), len(guards), len(timers), 0,
-                                                len(services), 0, self._context.handle)
         wait_set.clear_entities()
-        for sub in subs:
-            wait_set.add_subscription(sub.handle)
-        for timer in timers:
-            wait_set.add_timer(timer.handle)
-        for service in services:
-            wait_set.add_service(service.handle)
-        for guard in guards:
+        for handle in sub_handles:
+            wait_set.add_subscription(handle)
+        for handle in timer_handles:
+            wait_set.add_timer(handle)
+        for handle in service_handles:
+            wait_set.add_service(handle)
+        for guard in plan.guards:
             wait_set.add_guard_condition(guard.handle)
         wait_set.wait(timeout_sec_to_nsec(timeout_sec))
         if self._is_shutdown:
@@ -82,14 +127,14 @@ class LeanExecutor(SingleThreadedExecutor):
         ready_timers = wait_set.get_ready_entities('timer')
         ready_subs = wait_set.get_ready_entities('subscription')
         ready_services = wait_set.get_ready_entities('service')
-        for timer in timers:
+        for timer in timers if ready_timers else ():
             if timer.handle.pointer in ready_timers:
                 with timer.handle:
                     if not timer.handle.is_timer_ready():
                         continue
                     timer.handle.call_timer()
                 timer.callback()
-        for sub in subs:
+        for sub in subs if ready_subs else ():
             if sub.handle.pointer in ready_subs:
                 with sub.handle:
                     taken = sub.handle.take_message(sub.msg_type, sub.raw)
@@ -98,7 +143,7 @@ class LeanExecutor(SingleThreadedExecutor):
                         sub.callback(taken[0])
                     else:
                         sub.callback(*taken)
-        for service in services:
+        for service in services if ready_services else ():
             if service.handle.pointer in ready_services:
                 with service.handle:
                     request, header = service.handle.service_take_request(service.srv_type.Request)
@@ -130,24 +175,70 @@ def end_with_parent(name):
         sys.exit(1)
 
 
-def start_node(name, factory, refused, args=None):
-    """rclpy.init, then ``factory()``; an exception in ``refused`` (a bad parameter) prints
-    ``name: error: ...`` and exits with code 2. A node the launcher started ends with it
-    (:func:`end_with_parent`)."""
-    end_with_parent(name)
+@dataclass(frozen=True)
+class NodeEntry:
+    """How to build one of our nodes: its ``name``, ``factory()`` and the exceptions that mean
+    a bad parameter (``refused``: the process exits with code 2 naming it). A node with a
+    ``done`` future (the plant) ends its process with that future's result; a node with a
+    ``close()`` method (the recorder) has it called on the way out."""
+    name: str
+    factory: Callable
+    refused: tuple
+
+
+def start_nodes(entries, args=None):
+    """rclpy.init, then each entry's ``factory()`` in order; a refused parameter prints
+    ``name: error: ...`` and exits with code 2. The process ends with the launcher that started
+    it (:func:`end_with_parent`)."""
+    end_with_parent('+'.join(e.name for e in entries))
     rclpy.init(args=args)
-    try:
-        node = factory()
-    except refused as e:
-        text = str(e)
-        text = text[len(name) + 2:] if text.startswith(f'{name}: ') else text
-        print(f'{name}: error: {text}', file=sys.stderr)
-        rclpy.try_shutdown()
-        sys.exit(2)
-    # Everything built so far (modules, numba's code, the node) lives to the end: out of the
+    nodes = []
+    for entry in entries:
+        try:
+            nodes.append(entry.factory())
+        except entry.refused as e:
+            text = str(e)
+            text = text[len(entry.name) + 2:] if text.startswith(f'{entry.name}: ') else text
+            print(f'{entry.name}: error: {text}', file=sys.stderr)
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown()
+            sys.exit(2)
+    # Everything built so far (modules, numba's code, the nodes) lives to the end: out of the
     # collector's sight, so that its full collections do not scan it in the middle of a run.
     gc.freeze()
-    return node
+    return nodes
+
+
+def run_nodes(entries, args=None):
+    """A process's main(): build the nodes of ``entries`` (:func:`start_nodes`) and spin them on
+    one :class:`LeanExecutor` until the first node with a ``done`` future has its result (then
+    exit with it; 130 when interrupted before) or, without one, until SIGINT/SIGTERM (exit 0).
+    On the way out every node's ``close()`` is called, also when spinning failed."""
+    nodes = start_nodes(entries, args)
+    ending = next((n.done for n in nodes if hasattr(n, 'done')), None)
+    executor = LeanExecutor()
+    for node in nodes:
+        executor.add_node(node)
+    code = 0
+    try:
+        if ending is None:
+            executor.spin()
+        else:
+            executor.spin_until_future_complete(ending)
+            code = ending.result() if ending.done() else 1
+    except SPIN_ERRORS as e:
+        if not interrupted(e):
+            raise
+        code = 130 if ending is not None and not ending.done() else 0
+    finally:
+        for node in nodes:
+            if hasattr(node, 'close'):
+                node.close()
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    sys.exit(code)
 
 
 def decoded(node, decode, msg, topic):
@@ -170,18 +261,3 @@ def interrupted(error):
     shows: KeyboardInterrupt, ExternalShutdownException, or an rclpy error of a callback that
     was publishing as the context went down ("publisher's context is invalid")."""
     return not isinstance(error, RCLError) or not rclpy.ok()
-
-
-def spin_until_shutdown(node, on_exit=None):
-    """Spin ``node`` until SIGINT/SIGTERM or rclpy shutdown; call ``on_exit`` (also when spinning
-    failed), destroy the node and shut rclpy down."""
-    try:
-        rclpy.spin(node, executor=LeanExecutor())
-    except SPIN_ERRORS as e:
-        if not interrupted(e):
-            raise
-    finally:
-        if on_exit is not None:
-            on_exit()
-        node.destroy_node()
-        rclpy.try_shutdown()

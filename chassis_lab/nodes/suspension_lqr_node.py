@@ -7,7 +7,7 @@ from ..core.controllers import SUSPENSION_NODE, SUSPENSION_PARAMS, SUSPENSION_TO
 from ..core.params import ParameterError
 from ..core.statefbk import DesignError
 from .controller_node import ControllerNode
-from .runtime import spin_until_shutdown, start_node
+from .runtime import NodeEntry, run_nodes
 
 
 class SuspensionNode(ControllerNode):
@@ -21,10 +21,11 @@ class SuspensionNode(ControllerNode):
                 self.get_logger().info(f'LQR gain K (u = -Kx), rows fl fr rl rr:\n{K}')
 
 
+ENTRY = NodeEntry(SUSPENSION_NODE, SuspensionNode, (ParameterError, DesignError, ValueError))
+
+
 def main(args=None):
-    node = start_node(SUSPENSION_NODE, SuspensionNode, (ParameterError, DesignError, ValueError),
-                      args)
-    spin_until_shutdown(node)
+    run_nodes([ENTRY], args)
 
 
 if __name__ == '__main__':

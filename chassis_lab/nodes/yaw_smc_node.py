@@ -18,7 +18,7 @@ from ..core.dyc import YAW_NODE, build_yaw_law
 from ..core.params import ParameterError
 from ..core.timing import SimTimeSchedule
 from .controller_node import STATE_QOS, ControllerNode
-from .runtime import decoded, spin_until_shutdown, start_node
+from .runtime import NodeEntry, decoded, run_nodes
 
 
 class YawNode(ControllerNode):
@@ -70,9 +70,11 @@ class YawNode(ControllerNode):
             self.reports.publish(mu.yaw_report_msg(snap.stamp_ns, report))
 
 
+ENTRY = NodeEntry(YAW_NODE, YawNode, (ParameterError, ValueError))
+
+
 def main(args=None):
-    node = start_node(YAW_NODE, YawNode, (ParameterError, ValueError), args)
-    spin_until_shutdown(node)
+    run_nodes([ENTRY], args)
 
 
 if __name__ == '__main__':

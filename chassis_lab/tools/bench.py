@@ -32,6 +32,11 @@ OFFLINE_RUNS = {
 }
 #: lockstep targets, recorded, real-time factor: the ride graph (plant + LQR), the whole graph
 LOCKSTEP_TARGETS = {'ride': 2.0, 'whole': 1.0}
+#: the process groups the composed lockstep runs use (``chassis-lab run --compose``): the ride
+#: graph's two nodes in one process; the whole graph in two, plant + LQR and FDD + RSMC, which
+#: keep both cores busy (all four in one process: 0.86x against 0.97x, one core doing it all)
+COMPOSED = {'ride': 'all',
+            'whole': [['plant_node', 'suspension_lqr_node'], ['fdd_node', 'yaw_smc_node']]}
 #: the control rate the whole graph is measured at in real time: the highest it held here with
 #: p99 jitter <= 0.3 ms and no missed period in every run (p99 0.04-0.11 ms); 200 Hz held p99
 #: 0.11 ms at the machine's fast hours and 0.5-1.0 ms at its slow ones, 500 Hz 0.53 ms, and
@@ -92,7 +97,7 @@ def offline_memory():
             'bytes_per_step': (p1 - p0) / ((d1 - d0) / 1e-3)}
 
 
-def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=None):
+def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=None, compose=()):
     """One graph run of the LQR bump (or, ``whole``, of the whole graph's scenario under its own
     controllers); the launcher's figures and the plant's own timing; with ``record``, also the
     recording's size and how fast analysis reads it back."""
@@ -105,7 +110,8 @@ def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=No
     recording = {}
     with tempfile.TemporaryDirectory() as out:
         _, _, info = run_graph(scenario, None if whole else 'lqr', mode=mode, out_dir=out,
-                               progress=False, stats=True, record=record, domain_id=domain_id)
+                               progress=False, stats=True, record=record, domain_id=domain_id,
+                               compose=compose)
         if record:
             from .analysis import load_run
             path = Path(info['recording']['path'])
@@ -191,13 +197,20 @@ def echo_main():
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
-    from ..nodes.runtime import spin_until_shutdown
-    rclpy.init()
-    node = rclpy.create_node('bench_echo')
-    qos = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
-    pub = node.create_publisher(JointState, 'bench/pong', qos)
-    node.create_subscription(JointState, 'bench/ping', pub.publish, qos)
-    spin_until_shutdown(node)
+    from ..nodes.runtime import NodeEntry, run_nodes
+
+    def echo():
+        node = rclpy.create_node('bench_echo')
+        qos = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
+        pub = node.create_publisher(JointState, 'bench/pong', qos)
+        node.create_subscription(JointState, 'bench/ping', pub.publish, qos)
+        return node
+    run_nodes([NodeEntry('bench_echo', echo, ())])
+
+
+def _groups(compose):
+    """How a --compose value reads: 'all' or the groups joined by '+' and '|'."""
+    return compose if compose == 'all' else ' | '.join('+'.join(g) for g in compose)
 
 
 def _say(text):
@@ -224,6 +237,11 @@ def main(args):
     _say(f'whole graph (plant, LQR, RSMC, FDD, recorder) in lockstep, {args.duration:g} s ...')
     results['whole_graph_lockstep_recorded'] = graph_run(args.duration, 'lockstep', record=True,
                                                          whole=True, domain_id=args.domain_id)
+    for kind, key in (('ride', 'lockstep_1ms_recorded'), ('whole', 'whole_graph_lockstep_recorded')):
+        _say(f'the same, composed ({_groups(COMPOSED[kind])}) ...')
+        results[f'{key}_composed'] = graph_run(args.duration, 'lockstep', record=True,
+                                               whole=kind == 'whole', domain_id=args.domain_id,
+                                               compose=COMPOSED[kind])
     for rate in (500, 1000):
         _say(f'real-time plant at {rate} Hz, {args.duration:g} s ...')
         results[f'realtime_{rate}hz'] = graph_run(args.duration, 'realtime', rate,
@@ -234,7 +252,8 @@ def main(args):
                                                 domain_id=args.domain_id)
     lock, rt = results['lockstep_1ms'], results['rclpy_round_trip']
     results['lockstep_vs_round_trip'] = lock['steps_per_s'] / rt['round_trips_per_s']
-    for key in ('lockstep_1ms_recorded', 'whole_graph_lockstep_recorded'):
+    for key in ('lockstep_1ms_recorded', 'whole_graph_lockstep_recorded',
+                'lockstep_1ms_recorded_composed', 'whole_graph_lockstep_recorded_composed'):
         results[key]['vs_round_trip'] = results[key]['steps_per_s'] / rt['round_trips_per_s']
     if args.json:
         print(json.dumps(results, indent=1))
@@ -264,6 +283,13 @@ def main(args):
           f"{whole['recording']['missing_states']} states missing"
           f"{_target(whole['real_time_factor'], LOCKSTEP_TARGETS['whole'])}")
     print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in whole['cpu_percent'].items()))
+    for kind, key in (('ride', 'lockstep_1ms_recorded'), ('whole', 'whole_graph_lockstep_recorded')):
+        c = results[f'{key}_composed']
+        print(f"{kind} graph, recorded, composed ({_groups(COMPOSED[kind])}): "
+              f"{c['real_time_factor']:.2f}x real time ({c['vs_round_trip']:.2f} of the round-trip "
+              f"rate), {c['recording']['missing_states']} states missing"
+              f"{_target(c['real_time_factor'], LOCKSTEP_TARGETS[kind])}")
+        print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in c['cpu_percent'].items()))
     print(f"analysis read-back:  {rec['analysis_messages_per_s']:8.0f} messages/s "
           f"({rec['analysis_s']:.2f} s for the recording above)")
     for rate in (500, 1000):

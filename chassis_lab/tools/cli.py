@@ -82,6 +82,13 @@ def build_parser():
                      help='ROS_DOMAIN_ID for the graph (default: a random one in 0-101)')
     run.add_argument('--out', default=None, type=checks.folder,
                      help='run folder (default: runs/<scenario>-<time>)')
+    run.add_argument('--compose', action='append', default=[], type=checks.process_group,
+                     metavar='NODE+NODE[+...]|all',
+                     help='run these nodes in one process on one executor, as a ROS 2 component '
+                     'container does (repeatable, one process per group; all: the plant and '
+                     'every controller). In lockstep a message between them then wakes no other '
+                     'process: faster on a small machine (see chassis-lab bench). The recorder '
+                     'always runs alone')
     run.add_argument('--no-record', dest='record', action='store_false',
                      help='do not record the run (no recording.mcap, no report.md)')
     run.add_argument('--quiet', action='store_true', help='no progress output')
@@ -319,14 +326,17 @@ def _offline_notes(label, laws, observers, quiet):
 
 
 def cmd_run(args):
-    from .launcher import refuse_used_folder, run_dir_for, run_graph
+    from .launcher import graph_processes, refuse_used_folder, run_dir_for, run_graph
     scenario = Scenario(args.scenario, args.overrides)
     checks.check_window(args.window, scenario.plant['duration'], 'the run')
     asked = _runs(args, scenario)
     # several controllers: one folder with a folder per controller and the comparison report
     base = Path(args.out) if args.out else (run_dir_for(scenario, 'compare') if args.compare
                                             else None)
-    if args.record:     # what the launcher would refuse, before the first run starts
+    compose = checks.compose_groups(args.compose)
+    for controllers in asked.values():    # what the launcher would refuse, before a run starts
+        graph_processes(scenario, controllers, compose)
+    if args.record:
         scenario.recorder_values()
         for name in asked:
             out = base / name if base is not None and args.compare else base
@@ -340,7 +350,8 @@ def cmd_run(args):
         out = base / name if base is not None and args.compare else base
         snapshots, metrics, info = run_graph(scenario, controllers, mode=args.mode,
                                              domain_id=args.domain_id, out_dir=out,
-                                             progress=not args.quiet, record=args.record)
+                                             progress=not args.quiet, record=args.record,
+                                             compose=compose)
         results[name], runs[name] = (snapshots, metrics), info
     extra = {'runs': runs}
     if args.compare and args.record:

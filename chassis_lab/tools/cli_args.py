@@ -90,6 +90,29 @@ def names(text, option):
     return items
 
 
+def process_group(text):
+    """A --compose value: ``all`` or NODE+NODE[+...], each a node a container holds."""
+    from ..nodes.container import NODES
+    if text == 'all':
+        return text
+    group = [name.strip() for name in text.split('+')]
+    unknown = [name for name in group if name not in NODES]
+    if unknown or len(group) < 2:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: expected 'all' or two or more of {', '.join(NODES)} joined by '+'"
+            + (f" ({', '.join(unknown)} is none)" if unknown else ''))
+    return group
+
+
+def compose_groups(values):
+    """The --compose values as run_graph's ``compose``: 'all', or the groups."""
+    if 'all' in values:
+        if len(values) > 1:
+            raise ParameterError('--compose all puts every node in one process: no other group')
+        return 'all'
+    return values
+
+
 def check_environment_domain():
     """record and replay join the graph of ROS_DOMAIN_ID: refuse one Fast DDS cannot use."""
     text = os.environ.get('ROS_DOMAIN_ID', '')

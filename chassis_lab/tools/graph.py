@@ -18,6 +18,7 @@ NODE_MODULES = {
     'fdd_node': 'chassis_lab.nodes.fdd_node',
     'recorder_node': 'chassis_lab.nodes.recorder_node',
 }
+CONTAINER_MODULE = 'chassis_lab.nodes.container'
 
 
 def isolated_env(domain_id):
@@ -53,10 +54,14 @@ class NodeProcesses:
         self.env = env
         self.procs = {}
 
-    def start(self, name, params_files, ros_args=()):
+    def start(self, name, params_files, ros_args=(), nodes=None):
         """Start node ``name`` as its own process (own session, so a Ctrl-C reaches only us),
-        told our process id so that it ends when we do, even killed (``runtime.end_with_parent``)."""
-        cmd = [sys.executable, '-m', NODE_MODULES[name], '--ros-args']
+        told our process id so that it ends when we do, even killed (``runtime.end_with_parent``).
+        With ``nodes`` (several names), the process is a container of those nodes
+        (``nodes/container.py``), known here as ``name``."""
+        module = ([CONTAINER_MODULE, *nodes] if nodes and len(nodes) > 1
+                  else [NODE_MODULES[nodes[0] if nodes else name]])
+        cmd = [sys.executable, '-m', *module, '--ros-args']
         for path in params_files:
             cmd += ['--params-file', str(path)]
         cmd += list(ros_args)

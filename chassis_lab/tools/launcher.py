@@ -1,4 +1,5 @@
-"""chassis-lab run: the scenario through the real node graph, one process per node, recorded.
+"""chassis-lab run: the scenario through the real node graph, one process per node (or the
+groups asked for, each in one process), recorded.
 
 Start order: recorder (it must hear everything), controllers, plant; the plant waits until every
 controller publishes, the controllers and the observer subscribe to vehicle/state and the
@@ -32,23 +33,22 @@ def run_dir_for(scenario, label, base='runs'):
 
 
 def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=None,
-              progress=True, stats=False, record=True):
+              progress=True, stats=False, record=True, compose=()):
     """Run ``scenario`` through the node graph under ``controllers`` (a list of names; one name:
     the scenario's controllers with it replacing the one of its kind; None: the scenario's);
     return (snapshots, metrics, info).
+
+    One process per node, but for the groups of node names in ``compose``
+    (:func:`process_groups`): each group runs in one process on one executor.
 
     With ``record``, the run folder also gets recording.mcap and, read back from it, report.md
     with its plots; ``info['recording']`` says where and what the recorder dropped.
     Every process started is stopped before this returns, also on errors and Ctrl-C.
     """
-    from ..core.controllers import OBSERVERS, controller_spec
-    if controllers is None or isinstance(controllers, str):
-        controllers = scenario.controllers(controllers)
-    # observers first: a controller that reads one must find it there
-    specs = ([OBSERVERS[name] for name in scenario.observer_names(controllers)]
-             + [controller_spec(name) for name in controllers])
+    controllers, specs, groups = graph_processes(scenario, controllers, compose)
     scenario.laws(controllers)   # refuse bad weights before anything starts
     scenario.observers(controllers)
+    plant_group = next(g for g in groups if PLANT_NODE in g)
     label = '+'.join(controllers)
     out = Path(out_dir) if out_dir else run_dir_for(scenario, label)
     if record:
@@ -85,14 +85,17 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
             procs.start(RECORDER_NODE, params_files)
             _spin_until(executor, procs, lambda: RECORDER_NODE in observer.get_node_names(),
                         'the recorder to start')
-        for spec in specs:
-            procs.start(spec.node, params_files)
+        for group in groups:
+            if group is not plant_group:
+                procs.start('+'.join(group), params_files, nodes=group)
         for spec in specs if record else ():
-            # a node that only answers states: the recorder must hear its first answer
-            _spin_until(executor, procs,
-                        lambda t=spec.topic: observer.subscribes(RECORDER_NODE, '/' + t),
-                        f'the recorder to subscribe to {spec.topic}')
-        plant = procs.start(PLANT_NODE, params_files)
+            # a node that only answers states: the recorder must hear its first answer (the
+            # plant itself waits for that of the nodes in its process)
+            if spec.node not in plant_group:
+                _spin_until(executor, procs,
+                            lambda t=spec.topic: observer.subscribes(RECORDER_NODE, '/' + t),
+                            f'the recorder to subscribe to {spec.topic}')
+        plant = procs.start(PLANT_NODE, params_files, nodes=plant_group)
         steps = round(scenario.plant['duration'] / scenario.plant['dt'])
         # real time publishes once per control period of `substeps` integration steps
         published = steps // (substeps(plant_values) if plant_values['mode'] == 'realtime' else 1) + 1
@@ -148,7 +151,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     metrics = run_metrics(scenario.plant, scenario.vehicle, snapshots)
     info = {'run_dir': str(out), 'domain_id': domain, 'wall_s': wall, 'startup_s': startup,
             'real_time_factor': scenario.plant['duration'] / max(wall - startup, 1e-9),
-            'cpu_s': cpu,
+            'cpu_s': cpu, 'processes': {('+'.join(g) if g is not plant_group else PLANT_NODE): g
+                                        for g in groups},
             'exited_during_run': exited}
     if stats and stats_path.exists():
         info['plant'] = json.loads(stats_path.read_text())
@@ -156,6 +160,46 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         info['recording'] = _report_recording(recording, label, len(snapshots))
     (out / 'metrics.json').write_text(json.dumps({'metrics': metrics, 'run': info}, indent=1))
     return snapshots, metrics, info
+
+
+def graph_processes(scenario, controllers=None, compose=()):
+    """The nodes of a run and their processes: (controller names, the specs of the nodes that
+    answer states, observers first (a controller that reads one must find it there), the
+    process groups of :func:`process_groups`); ``controllers`` as in :func:`run_graph`."""
+    from ..core.controllers import OBSERVERS, controller_spec
+    if controllers is None or isinstance(controllers, str):
+        controllers = scenario.controllers(controllers)
+    specs = ([OBSERVERS[name] for name in scenario.observer_names(controllers)]
+             + [controller_spec(name) for name in controllers])
+    return controllers, specs, process_groups(compose, [s.node for s in specs] + [PLANT_NODE])
+
+
+def process_groups(compose, nodes):
+    """The processes of a run of ``nodes``: each group of ``compose`` (lists of node names, or
+    ``'all'``: every node but the recorder) is one, ordered as in ``nodes``, and every other
+    node is one alone. ParameterError for a node not in the run, a node in two groups, or the
+    recorder (it runs alone: it must outlive the plant to take the last messages)."""
+    if compose == 'all':
+        compose = [nodes]
+    placed = {}
+    for group in compose:
+        for name in group:
+            if name == RECORDER_NODE:
+                raise ParameterError(f'{RECORDER_NODE} runs in its own process: it must outlive '
+                                     'the plant to take the last messages')
+            if name not in nodes:
+                raise ParameterError(f'cannot compose {name}: this run has '
+                                     f'{", ".join(nodes)}')
+            if name in placed:
+                raise ParameterError(f'{name} is in two process groups')
+            placed[name] = tuple(group)
+    groups, seen = [], set()
+    for name in nodes:
+        group = placed.get(name, (name,))
+        if group not in seen:
+            seen.add(group)
+            groups.append([n for n in nodes if n in group])
+    return groups
 
 
 def refuse_used_folder(out):

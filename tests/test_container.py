@@ -1,0 +1,65 @@
+"""nodes.container: several nodes in one process on one executor. It stops on SIGINT and on
+SIGTERM within the launcher's grace period, refuses a bad parameter of any of its nodes naming
+it, and its nodes answer over their topics as when each runs alone."""
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from chassis_lab import msgs_util as mu
+from chassis_lab.config import Scenario
+from chassis_lab.core.scenario import build_plant
+from chassis_lab.core.controllers import FAULTS_TOPIC, SUSPENSION_TOPIC, TORQUE_TOPIC
+from conftest import SCENARIOS
+from rosgraph import graph_node, node_processes, spin_until
+
+CONTROLLERS = ['fdd_node', 'yaw_smc_node', 'suspension_lqr_node']
+SECTIONS = {'suspension_lqr_node': {'law': 'lqr', 'vehicle': 'limousine'},
+            'yaw_smc_node': {'law': 'rsmc', 'vehicle': 'limousine'},
+            'fdd_node': {'vehicle': 'limousine'}}
+QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+GRACE = 5.0     #: s, what the launcher's stop_all allows before SIGKILL
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_container_of_three_controllers_answers_and_stops_on_a_signal(tmp_path, sig):
+    with graph_node('test_container') as (node, ex), \
+            node_processes(tmp_path, SECTIONS) as (procs, params):
+        got = {t: [] for t in (SUSPENSION_TOPIC, TORQUE_TOPIC, FAULTS_TOPIC)}
+        subs = [node.create_subscription(JointState, t, got[t].append, QOS) for t in got]
+        state_pub = node.create_publisher(JointState, 'vehicle/state', QOS)
+        proc = procs.start('controllers', [params], nodes=CONTROLLERS)
+        assert spin_until(ex, lambda: all(s.get_publisher_count() for s in subs)
+                          and state_pub.get_subscription_count() >= 3, 60), \
+            procs.log_tail('controllers')
+        assert set(CONTROLLERS) <= set(node.get_node_names())
+        # one state of the full car at rest, typed as any other publisher would send it
+        scenario = Scenario(SCENARIOS / 'full_graph_iso3888_rough_outage.yaml', [])
+        plant = build_plant(scenario.plant, scenario.vehicle)
+        state_pub.publish(mu.StateCodec.of(plant).encode(plant.snapshot()))
+        assert spin_until(ex, lambda: all(got.values()), 20), procs.log_tail('controllers')
+        assert [mu.time_to_ns(got[t][0].header.stamp) for t in got] == [0, 0, 0]
+        assert mu.decode_faults(got[FAULTS_TOPIC][0]).alarm == (False,) * 4
+        start = time.monotonic()
+        proc.send_signal(sig)
+        assert proc.wait(timeout=GRACE) == 0, procs.log_tail('controllers')
+        assert time.monotonic() - start < GRACE
+
+
+def test_a_container_refuses_a_bad_parameter_naming_its_node(tmp_path):
+    sections = dict(SECTIONS, yaw_smc_node={'law': 'rsmc', 'torque_limit': -1.0})
+    with node_processes(tmp_path, sections) as (procs, params):
+        proc = procs.start('controllers', [params], nodes=CONTROLLERS)
+        assert proc.wait(timeout=60) == 2
+        log = procs.log_tail('controllers')
+    assert "yaw_smc_node: error:" in log and "'torque_limit'" in log
+
+
+def test_a_container_refuses_an_unknown_node():
+    result = subprocess.run([sys.executable, '-m', 'chassis_lab.nodes.container', 'plant_node',
+                             'nobody_node'], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "invalid choice: 'nobody_node'" in result.stderr
