@@ -25,10 +25,19 @@ mean, per entry:
 Commands (``suspension/force_cmd``, ``dyc/torque_cmd``) are JointState messages with names
 ``fl fr rl rr`` in any order and one effort each; :func:`decode_corner_command` refuses anything
 else.
+
+The messages of every step (clock, vehicle/state, the commands, fdd/faults) also travel as
+their serialized CDR bytes: the encoders give them with ``cdr=True`` and the decoders take them
+(a node's raw subscription). rclpy's conversion between a Python message and its C form, not
+the middleware, is most of what a small message costs a node (a round trip between two nodes
+in one process: 8 500/s with messages, 19 000/s with bytes); the bytes are the same a message
+serializes to (tested against rclpy's serializer).
 """
 from dataclasses import dataclass
 import importlib
 import math
+import struct
+from types import SimpleNamespace
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -40,6 +49,7 @@ from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 import yaml
 
+from .bag.writer import cdr_stamp_ns
 from .core import handling as hm
 from .core.plant import Snapshot
 from .core.ride import CORNERS, DOF_NAMES, GRAVITY, N_DOF, PITCH, ROLL
@@ -93,9 +103,125 @@ def time_to_ns(stamp):
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def clock_msg(ns):
-    """rosgraph_msgs/Clock at ``ns``."""
+def header_stamp_ns(msg):
+    """The header stamp (ns) of a stamped message, or of its CDR bytes."""
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        return cdr_stamp_ns(msg)
+    return time_to_ns(msg.header.stamp)
+
+
+def clock_msg(ns, cdr=False):
+    """rosgraph_msgs/Clock at ``ns`` (with ``cdr``, its serialized bytes)."""
+    if cdr:
+        return _CDR_LE + struct.pack('<iI', *divmod(int(ns), 1_000_000_000))
     return Clock(clock=ns_to_time(ns))
+
+
+# --- JointState as CDR bytes -------------------------------------------------------------------
+
+_CDR_LE = b'\x00\x01\x00\x00'      # encapsulation: plain CDR, little endian
+_NAME_BLOCKS = {}       # (frame_id, names) → their CDR: frame_id, the names' count, the names
+_KNOWN_NAMES = {}       # count → [(the names' CDR, names)] of the layouts chassis_lab sends
+
+
+def _cdr_string(text, pad=True):
+    """A CDR string (its length with the NUL, the bytes, NUL) at a 4-aligned offset, padded to
+    the next one."""
+    data = text.encode()
+    out = struct.pack('<I', len(data) + 1) + data + b'\x00'
+    return out + b'\x00' * (-len(out) % 4) if pad else out
+
+
+def _names_block(frame_id, names):
+    key = (frame_id, tuple(names))
+    block = _NAME_BLOCKS.get(key)
+    if block is None:
+        block = _NAME_BLOCKS[key] = (_cdr_string(frame_id) + struct.pack('<I', len(names))
+                                     + b''.join(map(_cdr_string, names)))
+    return block
+
+
+def _joint_state(stamp_ns, names, position=(), velocity=(), effort=(), frame_id='', cdr=False):
+    """sensor_msgs/JointState, or with ``cdr`` its serialized bytes."""
+    if not cdr:
+        msg = JointState()
+        msg.header.stamp = ns_to_time(stamp_ns)
+        msg.header.frame_id = frame_id
+        msg.name = names
+        msg.position = np.asarray(position, dtype=float)
+        msg.velocity = np.asarray(velocity, dtype=float)
+        msg.effort = np.asarray(effort, dtype=float)
+        return msg
+    parts = [_CDR_LE, struct.pack('<iI', *divmod(int(stamp_ns), 1_000_000_000)),
+             _names_block(frame_id, names)]
+    at = 8 + len(parts[2])            # alignment counts from the end of the encapsulation
+    for values in (position, velocity, effort):
+        values = np.asarray(values, dtype='<f8')
+        pad = -(at + 4) % 8 if len(values) else 0
+        parts += [struct.pack('<I', len(values)), b'\x00' * pad, values.tobytes()]
+        at += 4 + pad + 8 * len(values)
+        parts.append(b'\x00' * (-at % 4))
+        at += -at % 4
+    return b''.join(parts)
+
+
+def _cdr_names(data, e, o):
+    """(names, offset after them) of the string sequence whose count is at ``o``: a known
+    layout by one comparison, anything else string by string."""
+    (count,) = struct.unpack_from(e + 'I', data, o)
+    o += 4
+    if e == '<':
+        for block, names in _KNOWN_NAMES.get(count, ()):
+            if data.startswith(block, o):
+                return names, o + len(block)
+    names = []
+    for _ in range(count):
+        o += -(o - 4) % 4
+        (length,) = struct.unpack_from(e + 'I', data, o)
+        if length == 0 or o + 4 + length > len(data):
+            raise ValueError('bad string')
+        names.append(bytes(data[o + 4:o + 3 + length]).decode())
+        o += 4 + length
+    return tuple(names), o
+
+
+def _joint_state_of(data):
+    """A view of the JointState in CDR bytes ``data`` (its header.stamp, header.frame_id, name,
+    position, velocity, effort; the arrays read-only float arrays), or a message unchanged;
+    MessageError for bytes that are no JointState."""
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        return data
+    try:
+        if data[0] != 0 or data[1] not in (0, 1):
+            raise ValueError('not plain CDR')
+        e = '<' if data[1] == 1 else '>'
+        sec, nanosec, length = struct.unpack_from(e + 'iII', data, 4)
+        o = 16 + length
+        frame_id = bytes(data[16:o - 1]).decode()
+        o += -(o - 4) % 4
+        names, o = _cdr_names(data, e, o)
+        arrays = []
+        for _ in range(3):
+            o += -(o - 4) % 4
+            (n,) = struct.unpack_from(e + 'I', data, o)
+            o += 4
+            if n:
+                o += -(o - 4) % 8
+            if o + 8 * n > len(data):
+                raise ValueError('truncated')
+            arrays.append(np.frombuffer(data, dtype=e + 'f8', count=n, offset=o))
+            o += 8 * n
+    except (ValueError, IndexError, struct.error, UnicodeDecodeError) as err:
+        raise MessageError(f'not a serialized sensor_msgs/JointState ({err})') from None
+    stamp = SimpleNamespace(sec=sec, nanosec=nanosec)
+    return SimpleNamespace(header=SimpleNamespace(stamp=stamp, frame_id=frame_id), name=names,
+                           position=arrays[0], velocity=arrays[1], effort=arrays[2])
+
+
+for _names in (*STATE_LAYOUTS.values(), CORNER_NAMES, FAULT_NAMES):   # without the last padding
+    _KNOWN_NAMES.setdefault(len(_names), []).append(
+        (b''.join(map(_cdr_string, _names[:-1])) + _cdr_string(_names[-1], pad=False),
+         tuple(_names)))
 
 
 # --- vehicle/state ----------------------------------------------------------------------------
@@ -114,8 +240,9 @@ class StateCodec:
         layout = {('suspension',): 'ride', ('torque',): 'handling'}.get(plant.command_kinds, 'full')
         return cls(layout, getattr(plant, 'model', None))
 
-    def encode(self, snap):
-        """vehicle/state JointState of a :class:`Snapshot`."""
+    def encode(self, snap, cdr=False):
+        """vehicle/state JointState of a :class:`Snapshot` (with ``cdr``, its serialized
+        bytes)."""
         pos, vel, eff = [], [], []
         if snap.x is not None:
             x, model = snap.x, self.ride
@@ -143,14 +270,8 @@ class StateCodec:
         pos += [snap.road, compression]
         vel += [snap.road_rate, compression_rate]
         eff += [snap.mu, snap.tyre_load]
-        msg = JointState()
-        msg.header.stamp = ns_to_time(snap.stamp_ns)
-        msg.header.frame_id = BODY_FRAME
-        msg.name = STATE_LAYOUTS[self.layout]
-        msg.position = np.concatenate(pos)
-        msg.velocity = np.concatenate(vel)
-        msg.effort = np.concatenate(eff)
-        return msg
+        return _joint_state(snap.stamp_ns, STATE_LAYOUTS[self.layout], np.concatenate(pos),
+                            np.concatenate(vel), np.concatenate(eff), BODY_FRAME, cdr)
 
 
 def state_layout(msg):
@@ -164,7 +285,9 @@ def state_layout(msg):
 
 def decode_state(msg):
     """A :class:`Snapshot` (step unknown: −1) from a vehicle/state message; MessageError when its
-    layout is not a model's or a value is not finite (a plant never publishes one)."""
+    layout is not a model's or a value is not finite (a plant never publishes one). ``msg``
+    may be the message's CDR bytes."""
+    msg = _joint_state_of(msg)
     model = state_layout(msg)
     n = len(msg.name)
     if not (len(msg.position) == len(msg.velocity) == len(msg.effort) == n):
@@ -228,23 +351,22 @@ def decode_description(msg):
 
 # --- commands ---------------------------------------------------------------------------------
 
-def encode_corner_command(stamp_ns, values):
-    """A per-corner command (JointState effort, names fl fr rl rr) stamped ``stamp_ns``."""
-    msg = JointState()
-    msg.header.stamp = ns_to_time(stamp_ns)
-    msg.name = CORNER_NAMES
-    msg.effort = np.asarray(values, dtype=float)
-    return msg
+def encode_corner_command(stamp_ns, values, cdr=False):
+    """A per-corner command (JointState effort, names fl fr rl rr) stamped ``stamp_ns`` (with
+    ``cdr``, its serialized bytes)."""
+    return _joint_state(stamp_ns, CORNER_NAMES, effort=values, cdr=cdr)
 
 
 def decode_corner_command(msg):
-    """(stamp_ns, values in fl fr rl rr order) of a corner command, or MessageError saying why."""
+    """(stamp_ns, values in fl fr rl rr order) of a corner command (or of its CDR bytes), or
+    MessageError saying why."""
+    msg = _joint_state_of(msg)
     names = list(msg.name)
     if len(names) != 4 or len(msg.effort) != 4:
         raise MessageError(f'expected 4 names and 4 efforts, got {len(names)} and {len(msg.effort)}')
     if sorted(names) != sorted(CORNER_NAMES):
         raise MessageError(f'names {names} are not fl, fr, rl, rr')
-    effort = np.frombuffer(msg.effort, dtype=float)
+    effort = np.asarray(msg.effort, dtype=float)
     if not np.all(np.isfinite(effort)):
         raise MessageError(f'non-finite effort {effort.tolist()}')
     values = np.empty(4)
@@ -252,30 +374,28 @@ def decode_corner_command(msg):
     return time_to_ns(msg.header.stamp), values
 
 
-def faults_msg(verdict):
+def faults_msg(verdict, cdr=False):
     """fdd/faults (sensor_msgs/JointState) of an FDD verdict, stamped with the state it answers;
     entries ``FAULT_NAMES``: ``fl`` … ``rr`` with position the residual r (rad/s), velocity the
     estimated effectiveness of the actuator (delivered / commanded; −1 while no estimate is
     valid), effort the estimated torque the wheel receives (N·m); then ``fl_alarm`` …
     ``rr_alarm`` with position 1 for an alarm, 0 for none, velocity the time of the alarm (s; −1
-    none), effort 0."""
-    msg = JointState()
-    msg.header.stamp = ns_to_time(verdict.stamp_ns)
-    msg.name = FAULT_NAMES
+    none), effort 0. With ``cdr``, its serialized bytes."""
     valid = np.asarray(verdict.effectiveness_valid, dtype=bool)
     effectiveness = np.where(valid, np.nan_to_num(verdict.effectiveness, nan=-1.0), -1.0)
     since = [-1.0 if t is None else t * 1e-9 for t in verdict.since]
-    msg.position = np.concatenate([verdict.residual, np.asarray(verdict.alarm, dtype=float)])
-    msg.velocity = np.concatenate([effectiveness, since])
-    msg.effort = np.concatenate([verdict.delivered, np.zeros(4)])
-    return msg
+    return _joint_state(verdict.stamp_ns, FAULT_NAMES,
+                        np.concatenate([verdict.residual, np.asarray(verdict.alarm, dtype=float)]),
+                        np.concatenate([effectiveness, since]),
+                        np.concatenate([verdict.delivered, np.zeros(4)]), cdr=cdr)
 
 
 def decode_faults(msg):
     """The :class:`~chassis_lab.core.fdd.Verdict` fdd/faults carries (residual, effectiveness,
     delivered torque, alarm and its time; the command scale unknown: NaN), or MessageError
-    saying why not."""
+    saying why not. ``msg`` may be the message's CDR bytes."""
     from .core.fdd import Verdict
+    msg = _joint_state_of(msg)
     names = list(msg.name)
     if names != FAULT_NAMES:
         raise MessageError(f'fdd/faults names {names} are not {FAULT_NAMES}')
@@ -387,14 +507,7 @@ def imu_msg(snap, body_acc=None, planar_acc=(0.0, 0.0)):
 
 def corner_joint_msg(stamp_ns, position, velocity, effort):
     """A JointState with one entry per corner fl fr rl rr (vehicle/suspension, vehicle/road)."""
-    msg = JointState()
-    msg.header.stamp = ns_to_time(stamp_ns)
-    msg.header.frame_id = BODY_FRAME
-    msg.name = CORNER_NAMES
-    msg.position = np.asarray(position, dtype=float)
-    msg.velocity = np.asarray(velocity, dtype=float)
-    msg.effort = np.asarray(effort, dtype=float)
-    return msg
+    return _joint_state(stamp_ns, CORNER_NAMES, position, velocity, effort, BODY_FRAME)
 
 
 def road_msg(snap):

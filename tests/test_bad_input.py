@@ -8,6 +8,7 @@ from geometry_msgs.msg import WrenchStamped
 from hypothesis import assume, example, given, strategies as st
 import numpy as np
 import pytest
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -42,6 +43,48 @@ def test_a_corner_command_decodes_exactly_when_well_formed(msg):
 def test_a_corner_command_round_trips(stamp_ns, values):
     back_stamp, back = mu.decode_corner_command(mu.encode_corner_command(stamp_ns, values))
     assert back_stamp == stamp_ns and back.tolist() == values
+    data = mu.encode_corner_command(stamp_ns, values, cdr=True)
+    _same_as_serialized(mu.encode_corner_command(stamp_ns, values), data)
+    assert _outcome(mu.decode_corner_command, data) == repr(('taken', [stamp_ns, values]))
+    clock = mu.clock_msg(stamp_ns)
+    _same_as_serialized(clock, mu.clock_msg(stamp_ns, cdr=True))
+
+
+# --- the same messages as CDR bytes (what a node's raw subscription takes) --------------------
+
+def _outcome(decode, msg):
+    """What ``decode`` makes of ``msg``: the repr of ('refused', message) or of ('taken', the
+    value as plain lists and numbers), for comparing two decodings exactly (NaN included)."""
+    try:
+        value = decode(msg)
+    except mu.MessageError as e:
+        return repr(('refused', str(e)))
+    items = value if isinstance(value, tuple) else vars(value).values()
+    return repr(('taken', [v.tolist() if isinstance(v, np.ndarray) else v for v in items]))
+
+
+@given(st.one_of(corner_command, joint_state(state_names(), any_float),
+                 joint_state(st.one_of(st.just(list(mu.FAULT_NAMES)), st.lists(name, max_size=10)),
+                             any_float, lengths=st.sampled_from([0, 4, 7, 8, 9]))))
+def test_every_decoder_treats_a_message_and_its_cdr_bytes_alike(msg):
+    """rclpy's serializer makes the bytes (its padding is not zeroed, so the decoder's fast
+    path for our own layouts is not what is taken here: the general one is)."""
+    data = serialize_message(msg)
+    for decode in (mu.decode_corner_command, mu.decode_state, mu.decode_faults):
+        assert _outcome(decode, data) == _outcome(decode, msg), decode.__name__
+    assert mu.header_stamp_ns(data) == mu.time_to_ns(msg.header.stamp)
+
+
+@given(st.binary(max_size=200))
+def test_bytes_that_are_no_joint_state_are_refused(data):
+    for decode in (mu.decode_corner_command, mu.decode_state, mu.decode_faults):
+        with pytest.raises(mu.MessageError):
+            decode(data)
+
+
+def _same_as_serialized(msg, data):
+    """The CDR bytes an encoder made deserialize to the message it makes, and decode alike."""
+    assert deserialize_message(data, type(msg)) == msg
 
 
 # --- vehicle/state ----------------------------------------------------------------------------
@@ -94,6 +137,9 @@ def test_a_state_round_trips_exactly(model, data):
     msg = codec.encode(snap)
     assume(all(math.isfinite(v) for a in (msg.position, msg.velocity, msg.effort) for v in a))
     back = mu.decode_state(msg)
+    data = codec.encode(snap, cdr=True)
+    _same_as_serialized(msg, data)
+    assert _outcome(mu.decode_state, data) == _outcome(mu.decode_state, msg)
     assert mu.state_layout(msg) == model and back.stamp_ns == snap.stamp_ns
     assert (back.distance, back.speed) == (snap.distance, snap.speed)
     for field in ('road', 'road_rate', 'mu', 'tyre_load', 'x', 'u', 'h', 'torque', 'wheel_angle'):
@@ -131,6 +177,9 @@ def test_a_verdict_round_trips(residual, alarm, since, effectiveness, delivered,
                       effectiveness=np.array(effectiveness), effectiveness_valid=(True,) * 4,
                       delivered=np.array(delivered))
     back = mu.decode_faults(mu.faults_msg(verdict))
+    data = mu.faults_msg(verdict, cdr=True)
+    _same_as_serialized(mu.faults_msg(verdict), data)
+    assert _outcome(mu.decode_faults, data) == _outcome(mu.decode_faults, mu.faults_msg(verdict))
     assert back.stamp_ns == stamp_ns and back.alarm == verdict.alarm and back.since == verdict.since
     for field in ('residual', 'effectiveness', 'delivered'):
         np.testing.assert_array_equal(getattr(back, field), getattr(verdict, field), err_msg=field)

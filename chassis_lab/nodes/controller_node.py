@@ -30,7 +30,8 @@ class ControllerNode(LeanNode):
         # Not at t = 0: a status published with the first command can race the recorder's
         # matching with this new publisher (nothing is clipped by then anyway).
         self.diag_schedule = SimTimeSchedule(values['diagnostics_rate'], skip_zero=True)
-        self.create_subscription(JointState, 'vehicle/state', self.on_state, STATE_QOS)
+        # every step's messages travel as CDR bytes (msgs_util): no conversion to Python messages
+        self.create_subscription(JointState, 'vehicle/state', self.on_state, STATE_QOS, raw=True)
         self.answered = (None, None)   # (stamp, command): a re-sent state gets the same answer
         self.get_logger().info(f"law {values['law']} on vehicle {values['vehicle']}, {limit} "
                                f"{values[limit]:g}")
@@ -46,7 +47,8 @@ class ControllerNode(LeanNode):
         if self.answered[0] == snap.stamp_ns:
             self.pub.publish(self.answered[1])
             return
-        command = mu.encode_corner_command(snap.stamp_ns, self.law.command(snap, **inputs))
+        command = mu.encode_corner_command(snap.stamp_ns, self.law.command(snap, **inputs),
+                                           cdr=True)
         self.answered = (snap.stamp_ns, command)
         self.pub.publish(command)
         self.after_command(snap)

@@ -37,8 +37,8 @@ class FddNode(LeanNode):
         self.answered = (None, None)    # (stamp, message): a re-sent state gets the same answer
         self.alarms = None
         self.dropped = 0
-        self.create_subscription(JointState, 'vehicle/state', self.on_state, QOS)
-        self.create_subscription(JointState, TORQUE_TOPIC, self.on_command, QOS)
+        self.create_subscription(JointState, 'vehicle/state', self.on_state, QOS, raw=True)
+        self.create_subscription(JointState, TORQUE_TOPIC, self.on_command, QOS, raw=True)
         self.get_logger().info(f"FDD on vehicle {values['vehicle']}: threshold "
                                f"{values['fdd.threshold']:g} rad/s, persistence "
                                f"{values['fdd.persistence']:g} s")
@@ -83,7 +83,7 @@ class FddNode(LeanNode):
             self.states.popleft()
             self.previous = snap.stamp_ns
             self.commands = {k: v for k, v in self.commands.items() if k >= snap.stamp_ns}
-            msg = mu.faults_msg(verdict)
+            msg = mu.faults_msg(verdict, cdr=True)
             self.answered = (snap.stamp_ns, msg)
             self.pub.publish(msg)
             changed = verdict.alarm != self.alarms

@@ -64,10 +64,10 @@ class PlantNode(LeanNode):
                          description_pub]
         for topic in self.topics:
             self.create_subscription(JointState, topic, lambda m, t=topic: self.on_command(t, m),
-                                     COMMAND_QOS)
+                                     COMMAND_QOS, raw=True)
         for topic in self.answers:
             self.create_subscription(JointState, topic, lambda m, t=topic: self.on_answer(t, m),
-                                     COMMAND_QOS)
+                                     COMMAND_QOS, raw=True)
 
         self.gate = LockstepGate(self.topics + self.answers)
         self.held = {t: (None, None) for t in self.topics}   # realtime: latest command per topic
@@ -155,8 +155,9 @@ class PlantNode(LeanNode):
     def publish_step(self):
         """Publish the current instant; in lockstep, wait for its answers."""
         snap = self.plant.snapshot()
-        self.clock_pub.publish(mu.clock_msg(snap.stamp_ns))
-        self.state_msg = self.codec.encode(snap)
+        # every step's messages go as CDR bytes (msgs_util): no conversion of Python messages
+        self.clock_pub.publish(mu.clock_msg(snap.stamp_ns, cdr=True))
+        self.state_msg = self.codec.encode(snap, cdr=True)
         self.state_pub.publish(self.state_msg)
         self.published_at = time.monotonic()
         self.resends = 0
@@ -208,7 +209,7 @@ class PlantNode(LeanNode):
     def on_answer(self, topic, msg):
         """An observer's answer to a state: only its stamp matters here."""
         if not self.done.done():
-            self.offer(topic, mu.time_to_ns(msg.header.stamp), None)
+            self.offer(topic, mu.header_stamp_ns(msg), None)
 
     def offer(self, topic, stamp_ns, value):
         """Lockstep: count an answer to the waiting state; step once every topic answered."""

@@ -32,7 +32,7 @@ class YawNode(ControllerNode):
         self.verdicts, self.waiting, self.previous = {}, deque(), None
         self.latest = None
         if self.uses_faults:
-            self.create_subscription(JointState, FAULTS_TOPIC, self.on_faults, STATE_QOS)
+            self.create_subscription(JointState, FAULTS_TOPIC, self.on_faults, STATE_QOS, raw=True)
 
     def on_state(self, msg):
         if not self.uses_faults:

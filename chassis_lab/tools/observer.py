@@ -6,7 +6,6 @@ observer keeps up with a 1 kHz plant even on a busy machine.
 """
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from .. import msgs_util as mu
@@ -41,7 +40,7 @@ class StateObserver(LeanNode):
 
     def ordered(self):
         """The snapshots in time order, each stamp once (a re-sent state is kept once)."""
-        return mu.decode_states(deserialize_message(data, JointState) for data in self.raw)
+        return mu.decode_states(self.raw)
 
     @property
     def received(self):
