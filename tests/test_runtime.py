@@ -120,3 +120,42 @@ def test_a_node_with_a_client_spins_through_rclpys_path(context, monkeypatch):
     assert len(ticks) >= 10 and len(got) >= len(ticks) - 2 and not waits
     executor.shutdown()
     node.destroy_node()
+
+
+_BUSY_NODE = '''
+import sys, time
+from chassis_lab.nodes.runtime import LeanNode, NodeEntry, run_nodes
+
+def busy():
+    node = LeanNode('busy_node')
+    def work():
+        print('callback started', flush=True)
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:      # Python code, where a KeyboardInterrupt would land
+            sum(range(100))
+        print('callback finished', flush=True)
+    node.create_timer(0.1, work)
+    return node
+run_nodes([NodeEntry('busy_node', busy, ())])
+'''
+
+
+def test_sigint_lets_a_running_callback_finish_then_the_node_exits(tmp_path):
+    """Ctrl-C ends a node at its next wait, not in the middle of a callback (where Python's
+    KeyboardInterrupt would leave, e.g., a recording's chunk half written)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.Popen([sys.executable, '-c', _BUSY_NODE], env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        assert proc.stdout.readline().strip() == 'callback started'
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, out
+    assert out.splitlines()[0] == 'callback finished' and 'Traceback' not in out

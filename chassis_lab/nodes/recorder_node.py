@@ -17,7 +17,6 @@ from operator import itemgetter
 import os
 import time
 
-from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from diagnostic_msgs.msg import DiagnosticArray
@@ -29,24 +28,12 @@ from ..bag.topics import TopicFilter
 from ..bag.writer import cdr_stamp_ns
 from ..core.params import ParameterError, comma_list
 from .ros_params import declare_and_validate
-from .runtime import LeanNode, NodeEntry, rclpy_implementation as _rclpy, run_nodes
+from .runtime import (LeanNode, NodeEntry, TakenByTimer, rclpy_implementation as _rclpy, run_nodes,
+                      take_waiting)
 
 
 CLOCK_TOPIC = '/clock'
 LOST_CHECK_PERIOD = 0.5     #: s, wall time
-
-
-class TakenByTimer(CallbackGroup):
-    """Entities the executor must not wait on or call: the recorder takes their messages."""
-
-    def can_execute(self, entity):
-        return False
-
-    def beginning_execution(self, entity):
-        return False
-
-    def ending_execution(self, entity):
-        pass
 
 
 class RecorderNode(LeanNode):
@@ -145,10 +132,8 @@ class RecorderNode(LeanNode):
         began = time.time_ns()
         batch = self.pending
         for topic, sub in self.subscribed:
-            with sub.handle:
-                while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
-                    data, info = taken
-                    batch.append((info.get('received_timestamp') or time.time_ns(), topic, data))
+            for data, info in take_waiting(sub):
+                batch.append((info.get('received_timestamp') or time.time_ns(), topic, data))
         batch.sort(key=itemgetter(0))
         keep = len(batch)
         while not final and keep > 0 and batch[keep - 1][0] >= began:

@@ -11,6 +11,7 @@ import sys
 from typing import Callable
 
 import rclpy
+from rclpy.callback_groups import CallbackGroup
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, TimeoutObject
 from rclpy.subscription import Subscription
@@ -39,6 +40,27 @@ class LeanNode(Node):
         return super().create_subscription(*args, event_callbacks=events, **kwargs)
 
 
+class TakenByTimer(CallbackGroup):
+    """Subscriptions the executor must not wait on or call: their node takes what waits on them
+    in batches (:func:`take_waiting`), from a timer."""
+
+    def can_execute(self, entity):
+        return False
+
+    def beginning_execution(self, entity):
+        return False
+
+    def ending_execution(self, entity):
+        pass
+
+
+def take_waiting(sub):
+    """Every message waiting on subscription ``sub``, in order, as (message, message info)."""
+    with sub.handle:
+        while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+            yield taken
+
+
 class _WaitPlan:
     """What :class:`LeanExecutor` waits on for one set of entities, and its wait set."""
 
@@ -65,15 +87,6 @@ class _WaitPlan:
         return self._wait_set
 
 
-def _entity_key(nodes):
-    """What the nodes' sets of entities are, cheaply: how many of each kind and the last one
-    made (a node's entities are created and destroyed through it, which changes one or the
-    other)."""
-    return tuple((len(e), id(e[-1]) if e else 0) for n in nodes
-                 for e in (n._subscriptions, n._timers, n._services, n._clients, n._guards,
-                           n._Node__waitables))
-
-
 class LeanExecutor(SingleThreadedExecutor):
     """A single-threaded executor that waits once per wake-up and then calls every ready timer,
     subscription and service of its nodes in place, in that order.
@@ -86,22 +99,34 @@ class LeanExecutor(SingleThreadedExecutor):
     goes through rclpy's own path for that wake-up, as do ``spin_until_future_complete``'s
     timeouts. Signals end it as they end rclpy's (ExternalShutdownException).
 
-    The entities to wait on and their wait set are kept from one wait to the next while the
-    nodes' entities stay the same (a callback group's choice is fixed when nothing runs on
-    rclpy's path: our groups either always take part or never, ``TakenByTimer``).
+    The entities to wait on and their wait set are kept from one wait to the next until a node
+    is added or removed or one of its entities is created or destroyed, each of which wakes the
+    executor (``Node._wake_executor``). A callback group's choice is fixed when nothing runs on
+    rclpy's path: our groups either always take part or never (``TakenByTimer``).
     """
 
-    _plan_key, _plan_cache = None, None
+    _plan_cache = None
 
-    def _plan(self, nodes):
-        key = _entity_key(nodes)
-        if key != self._plan_key:
-            self._plan_key, self._plan_cache = key, _WaitPlan(self, nodes)
-        return self._plan_cache
+    def _plan(self):
+        plan = self._plan_cache
+        if plan is None:
+            plan = self._plan_cache = _WaitPlan(self, self.get_nodes())
+        return plan
+
+    def wake(self):
+        self._plan_cache = None
+        super().wake()
+
+    def add_node(self, node):
+        self._plan_cache = None
+        return super().add_node(node)
+
+    def remove_node(self, node):
+        self._plan_cache = None
+        super().remove_node(node)
 
     def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False):
-        nodes = self.get_nodes()
-        plan = self._plan(nodes)
+        plan = self._plan()
         if (self._tasks or isinstance(timeout_sec, TimeoutObject)
                 or any(map(self.can_execute, plan.others))):
             return super()._spin_once_impl(timeout_sec, wait_condition)
@@ -186,11 +211,19 @@ class NodeEntry:
     refused: tuple
 
 
+def _shut_down_by_rclpy(signum, frame):
+    """SIGINT's Python handler in a node: nothing (rclpy's own ends the spinning)."""
+
+
 def start_nodes(entries, args=None):
     """rclpy.init, then each entry's ``factory()`` in order; a refused parameter prints
     ``name: error: ...`` and exits with code 2. The process ends with the launcher that started
     it (:func:`end_with_parent`)."""
     end_with_parent('+'.join(e.name for e in entries))
+    # rclpy's handler shuts the context down (spinning then ends) and calls the Python handler
+    # it found; Python's default raises KeyboardInterrupt wherever the code is, e.g. in the middle
+    # of the recorder writing a chunk (which lost the end of a recording once). This one does not.
+    signal.signal(signal.SIGINT, _shut_down_by_rclpy)
     rclpy.init(args=args)
     nodes = []
     for entry in entries:

@@ -1,8 +1,9 @@
 """An rclpy node that collects the plant's vehicle/state (and the recorder's counts), for the
 launcher.
 
-States are taken as serialized bytes and decoded after the run: the callback stays cheap, so the
-observer keeps up with a 1 kHz plant even on a busy machine.
+States are taken as serialized bytes, all that wait every ``TAKE_PERIOD``, and decoded after the
+run, so the observer keeps up with the plant even on a busy machine (one message per wake-up
+fell behind a lockstep plant at 2 000 states/s).
 """
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -10,7 +11,9 @@ from sensor_msgs.msg import JointState
 
 from .. import msgs_util as mu
 from ..bag.recorder import RECORDER_NODE
-from ..nodes.runtime import LeanNode
+from ..nodes.runtime import LeanNode, TakenByTimer, take_waiting
+
+TAKE_PERIOD = 0.01   #: s, wall time
 
 
 class StateObserver(LeanNode):
@@ -21,9 +24,14 @@ class StateObserver(LeanNode):
         self.raw = []
         # Deep enough for 5 s of states at 1 kHz (Fast DDS keeps about 5000 per reader anyway).
         qos = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(JointState, 'vehicle/state', self.raw.append, qos, raw=True)
+        self.states = self.create_subscription(JointState, 'vehicle/state', lambda data: None,
+                                               qos, raw=True, callback_group=TakenByTimer())
+        self.create_timer(TAKE_PERIOD, self.take_states)
         self.recorder_counts = {}
         self.create_subscription(DiagnosticArray, 'diagnostics', self.on_diagnostics, 10)
+
+    def take_states(self):
+        self.raw += [data for data, _ in take_waiting(self.states)]
 
     def on_diagnostics(self, msg):
         for status in msg.status:
@@ -40,9 +48,10 @@ class StateObserver(LeanNode):
 
     def ordered(self):
         """The snapshots in time order, each stamp once (a re-sent state is kept once)."""
+        self.take_states()
         return mu.decode_states(self.raw)
 
     @property
     def received(self):
-        """Number of state messages received so far (re-sent ones included)."""
+        """Number of state messages taken so far (re-sent ones included)."""
         return len(self.raw)
