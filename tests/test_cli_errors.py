@@ -39,6 +39,7 @@ CASES = {
             'compose twice': ([BUMP, '--compose', 'plant_node+suspension_lqr_node',
                                '--compose', 'suspension_lqr_node+plant_node'],
                               'in two process groups'),
+            'rt priority range': ([BUMP, '--rt-priority', '0'], 'outside 1-99'),
             'compose all and more': ([BUMP, '--compose', 'all', '--compose',
                                       'plant_node+suspension_lqr_node'], 'no other group')},
     'offline': {'missing file': (['{missing}'], 'not found'),

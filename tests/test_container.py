@@ -63,3 +63,35 @@ def test_a_container_refuses_an_unknown_node():
     result = subprocess.run([sys.executable, '-m', 'chassis_lab.nodes.container', 'plant_node',
                              'nobody_node'], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and "invalid choice: 'nobody_node'" in result.stderr
+
+
+def test_rt_priority_puts_every_thread_of_a_node_under_sched_fifo(tmp_path):
+    """NodeProcesses(rt_priority=N) (chassis-lab run --rt-priority N): the node process and the
+    threads it makes (the middleware's) run under SCHED_FIFO at N; without it, normally."""
+    import os
+    from chassis_lab.core.params import ParameterError
+    from chassis_lab.tools.graph import NodeProcesses, check_rt_priority, isolated_env
+    try:
+        check_rt_priority(7)
+    except ParameterError as e:
+        pytest.skip(f'this machine refuses real-time scheduling: {e}')
+    with node_processes(tmp_path, SECTIONS) as (_, params):
+        procs = NodeProcesses(tmp_path / 'rt_logs', isolated_env(os.environ['ROS_DOMAIN_ID']),
+                              rt_priority=7)
+        try:
+            fifo = procs.start('suspension_lqr_node', [params])
+            normal = procs.start('fdd_node+yaw', [params], nodes=['fdd_node', 'yaw_smc_node'])
+            normal_procs = NodeProcesses(tmp_path / 'logs2', procs.env)
+            plain = normal_procs.start('fdd_node', [params])
+            time.sleep(3.0)            # rclpy and Fast DDS have started their threads by now
+            for proc, policy, priority in ((fifo, os.SCHED_FIFO, 7), (normal, os.SCHED_FIFO, 7),
+                                           (plain, os.SCHED_OTHER, 0)):
+                threads = os.listdir(f'/proc/{proc.pid}/task')
+                assert len(threads) > 3
+                for tid in map(int, threads):
+                    assert os.sched_getscheduler(tid) == policy
+                    assert os.sched_getparam(tid).sched_priority == priority
+        finally:
+            procs.stop_all()
+            normal_procs.stop_all()
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER     # the check left this process alone

@@ -11,7 +11,8 @@ import time
 
 from ..config import Scenario, config_dir
 from ..core.simulate import run
-from .graph import isolated_env, pick_domain_id
+from ..core.params import ParameterError
+from .graph import check_rt_priority, isolated_env, pick_domain_id
 from .offline import offline_setup
 
 ROUND_TRIPS = 3000
@@ -37,11 +38,11 @@ LOCKSTEP_TARGETS = {'ride': 2.0, 'whole': 1.0}
 #: keep both cores busy (all four in one process: 0.86x against 0.97x, one core doing it all)
 COMPOSED = {'ride': 'all',
             'whole': [['plant_node', 'suspension_lqr_node'], ['fdd_node', 'yaw_smc_node']]}
-#: the control rate the whole graph is measured at in real time: the highest it held here with
-#: p99 jitter <= 0.3 ms and no missed period in every run (p99 0.04-0.11 ms); 200 Hz held p99
-#: 0.11 ms at the machine's fast hours and 0.5-1.0 ms at its slow ones, 500 Hz 0.53 ms, and
-#: 1 kHz reached 590 Hz
-WHOLE_REALTIME_HZ = 100
+#: the control rate the whole graph is measured at in real time with a process per node under
+#: the normal scheduler: the highest it held here with p99 jitter <= 0.3 ms and < 0.1 % missed
+#: (p99 0.04 ms, none missed); 500 Hz missed 3 of 2 500 periods and 1 kHz reached 964 Hz with
+#: p99 1.1 ms. Under SCHED_FIFO it holds 1 kHz (measured apart)
+WHOLE_REALTIME_HZ = 200
 
 
 def _target(value, target, unit='x'):
@@ -97,7 +98,8 @@ def offline_memory():
             'bytes_per_step': (p1 - p0) / ((d1 - d0) / 1e-3)}
 
 
-def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=None, compose=()):
+def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=None, compose=(),
+              rt_priority=0):
     """One graph run of the LQR bump (or, ``whole``, of the whole graph's scenario under its own
     controllers); the launcher's figures and the plant's own timing; with ``record``, also the
     recording's size and how fast analysis reads it back."""
@@ -111,7 +113,7 @@ def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=No
     with tempfile.TemporaryDirectory() as out:
         _, _, info = run_graph(scenario, None if whole else 'lqr', mode=mode, out_dir=out,
                                progress=False, stats=True, record=record, domain_id=domain_id,
-                               compose=compose)
+                               compose=compose, rt_priority=rt_priority)
         if record:
             from .analysis import load_run
             path = Path(info['recording']['path'])
@@ -213,6 +215,19 @@ def _groups(compose):
     return compose if compose == 'all' else ' | '.join('+'.join(g) for g in compose)
 
 
+def _rt_priority(asked):
+    """The SCHED_FIFO priority to measure with: ``asked``, or 0 (said on stderr) where that is 0
+    or this user may not use real-time scheduling."""
+    if not asked:
+        return 0
+    try:
+        check_rt_priority(asked)
+    except ParameterError as e:
+        _say(f'leaving out the runs under real-time scheduling: {e}')
+        return 0
+    return asked
+
+
 def _say(text):
     print(text, file=sys.stderr, flush=True)
 
@@ -242,6 +257,12 @@ def main(args):
         results[f'{key}_composed'] = graph_run(args.duration, 'lockstep', record=True,
                                                whole=kind == 'whole', domain_id=args.domain_id,
                                                compose=COMPOSED[kind])
+    fifo = _rt_priority(args.rt_priority)
+    if fifo:
+        _say(f'whole graph in lockstep, recorded, composed, under SCHED_FIFO {fifo} ...')
+        results['whole_graph_lockstep_recorded_composed_rt'] = graph_run(
+            args.duration, 'lockstep', record=True, whole=True, domain_id=args.domain_id,
+            compose=COMPOSED['whole'], rt_priority=fifo)
     for rate in (500, 1000):
         _say(f'real-time plant at {rate} Hz, {args.duration:g} s ...')
         results[f'realtime_{rate}hz'] = graph_run(args.duration, 'realtime', rate,
@@ -250,11 +271,19 @@ def main(args):
     results['whole_graph_realtime'] = graph_run(args.duration, 'realtime', WHOLE_REALTIME_HZ,
                                                 record=True, whole=True,
                                                 domain_id=args.domain_id)
+    if fifo:
+        _say(f'whole graph in real time at 1 kHz, recorded, composed, under SCHED_FIFO {fifo} ...')
+        results['whole_graph_realtime_1khz_rt'] = graph_run(
+            args.duration, 'realtime', 1000, record=True, whole=True, domain_id=args.domain_id,
+            compose=COMPOSED['whole'], rt_priority=fifo)
+    results['rt_priority'] = fifo
     lock, rt = results['lockstep_1ms'], results['rclpy_round_trip']
     results['lockstep_vs_round_trip'] = lock['steps_per_s'] / rt['round_trips_per_s']
     for key in ('lockstep_1ms_recorded', 'whole_graph_lockstep_recorded',
-                'lockstep_1ms_recorded_composed', 'whole_graph_lockstep_recorded_composed'):
-        results[key]['vs_round_trip'] = results[key]['steps_per_s'] / rt['round_trips_per_s']
+                'lockstep_1ms_recorded_composed', 'whole_graph_lockstep_recorded_composed',
+                'whole_graph_lockstep_recorded_composed_rt'):
+        if key in results:
+            results[key]['vs_round_trip'] = results[key]['steps_per_s'] / rt['round_trips_per_s']
     if args.json:
         print(json.dumps(results, indent=1))
         return
@@ -283,9 +312,14 @@ def main(args):
           f"{whole['recording']['missing_states']} states missing"
           f"{_target(whole['real_time_factor'], LOCKSTEP_TARGETS['whole'])}")
     print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in whole['cpu_percent'].items()))
-    for kind, key in (('ride', 'lockstep_1ms_recorded'), ('whole', 'whole_graph_lockstep_recorded')):
-        c = results[f'{key}_composed']
-        print(f"{kind} graph, recorded, composed ({_groups(COMPOSED[kind])}): "
+    for kind, key, how in (('ride', 'lockstep_1ms_recorded_composed', ''),
+                           ('whole', 'whole_graph_lockstep_recorded_composed', ''),
+                           ('whole', 'whole_graph_lockstep_recorded_composed_rt',
+                            f', SCHED_FIFO {results["rt_priority"]}')):
+        if key not in results:
+            continue
+        c = results[key]
+        print(f"{kind} graph, recorded, composed ({_groups(COMPOSED[kind])}){how}: "
               f"{c['real_time_factor']:.2f}x real time ({c['vs_round_trip']:.2f} of the round-trip "
               f"rate), {c['recording']['missing_states']} states missing"
               f"{_target(c['real_time_factor'], LOCKSTEP_TARGETS[kind])}")
@@ -298,16 +332,8 @@ def main(args):
               f"{r.get('jitter_p50_us', 0):6.0f} us p99 {r.get('jitter_p99_us', 0):6.0f} us max "
               f"{r.get('jitter_max_us', 0):6.0f} us, missed {r.get('missed_periods', 0)} periods, "
               f"command timeouts {r.get('timeouts', 0)}")
-        if rate == 1000:   # the ride graph; issue target: p99 <= 0.3 ms, < 0.1 % missed
-            missed = r.get('missed_periods', 0) / max(args.duration * rate, 1.0)
-            met = r.get('jitter_p99_us', 1e9) <= 300.0 and missed < 1e-3
-            print(f"                     target p99 <= 300 us and < 0.1 % missed "
-                  f"({100 * missed:.2f} %): {'met' if met else 'NOT met'}")
-            print(f"                     state -> command latency (at the plant: publishing a "
-                  f"state to its command arriving) p50 {r.get('latency_p50_us', 0):.0f} us p99 "
-                  f"{r.get('latency_p99_us', 0):.0f} us max {r.get('latency_max_us', 0):.0f} us; "
-                  f"target p99 <= 1500 us: "
-                  f"{'met' if r.get('latency_p99_us', 1e9) <= 1500.0 else 'NOT met'}")
+        if rate == 1000:   # the ride graph
+            _print_1khz_targets(r, args.duration)
         print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in r['cpu_percent'].items()))
     w = results['whole_graph_realtime']
     print(f"whole graph, real time {WHOLE_REALTIME_HZ} Hz, recorded: achieved {w.get('rate_hz', 0):.1f} Hz, "
@@ -316,6 +342,29 @@ def main(args):
           f"{w.get('latency_p99_us', 0):.0f} us (targets at 1 kHz: p99 jitter 300 us, latency "
           f"p99 1500 us)")
     print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in w['cpu_percent'].items()))
+    if 'whole_graph_realtime_1khz_rt' in results:
+        w = results['whole_graph_realtime_1khz_rt']
+        print(f"whole graph, real time 1 kHz, recorded, composed ({_groups(COMPOSED['whole'])}), "
+              f"SCHED_FIFO {results['rt_priority']}: achieved {w.get('rate_hz', 0):.1f} Hz, jitter "
+              f"p99 {w.get('jitter_p99_us', 0):.0f} us max {w.get('jitter_max_us', 0):.0f} us, "
+              f"missed {w.get('missed_periods', 0)} periods, {w['recording']['missing_states']} "
+              'states missing')
+        _print_1khz_targets(w, args.duration)
+        print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in w['cpu_percent'].items()))
+
+
+def _print_1khz_targets(r, duration):
+    """The 1 kHz targets beside a real-time run: p99 jitter <= 0.3 ms, < 0.1 % missed periods,
+    state -> command latency p99 <= 1.5 ms."""
+    missed = r.get('missed_periods', 0) / max(duration * 1000, 1.0)
+    met = r.get('jitter_p99_us', 1e9) <= 300.0 and missed < 1e-3
+    print(f"                     target p99 <= 300 us and < 0.1 % missed "
+          f"({100 * missed:.2f} %): {'met' if met else 'NOT met'}")
+    print(f"                     state -> command latency (at the plant: publishing a "
+          f"state to its command arriving) p50 {r.get('latency_p50_us', 0):.0f} us p99 "
+          f"{r.get('latency_p99_us', 0):.0f} us max {r.get('latency_max_us', 0):.0f} us; "
+          f"target p99 <= 1500 us: "
+          f"{'met' if r.get('latency_p99_us', 1e9) <= 1500.0 else 'NOT met'}")
 
 
 if __name__ == '__main__' and sys.argv[1:] == ['echo']:

@@ -89,6 +89,11 @@ def build_parser():
                      'every controller). In lockstep a message between them then wakes no other '
                      'process: faster on a small machine (see chassis-lab bench). The recorder '
                      'always runs alone')
+    run.add_argument('--rt-priority', type=checks.rt_priority, default=0, metavar='N',
+                     help='run every node process under real-time scheduling (SCHED_FIFO) at '
+                     'priority N (1-99; needs root, CAP_SYS_NICE or ulimit -r): a woken node runs '
+                     'at once, which holds real-time rates the normal scheduler does not (see '
+                     'chassis-lab bench). Default: normal scheduling')
     run.add_argument('--no-record', dest='record', action='store_false',
                      help='do not record the run (no recording.mcap, no report.md)')
     run.add_argument('--quiet', action='store_true', help='no progress output')
@@ -240,12 +245,18 @@ def build_parser():
         'offline runner (ride + LQR, handling, full car, the whole graph\'s scenario) as '
         'real-time factors, its peak memory against simulated time, the bare rclpy round-trip '
         'rate between two processes (the yardstick of the graph), the lockstep ride graph '
-        'unrecorded and recorded and the whole graph recorded (each also as a share of that '
-        'round-trip rate, with every node\'s CPU), analysis read-back, and real time at 500 Hz '
-        'and 1 kHz (jitter, missed periods, state-to-command latency) and the whole graph in '
-        'real time. Takes about two minutes; keep the machine otherwise idle.')
+        'unrecorded and recorded and the whole graph recorded, each also composed (--compose) '
+        'and the whole graph also under real-time scheduling (--rt-priority) (each as a share of '
+        'that round-trip rate, with every node\'s CPU), analysis read-back, and real time at '
+        '500 Hz and 1 kHz (jitter, missed periods, state-to-command latency) and the whole graph '
+        'in real time, also at 1 kHz composed under real-time scheduling. Takes about four '
+        'minutes; keep the machine otherwise idle.')
     bench.add_argument('--duration', type=checks.bench_duration, default=5.0,
                        help='simulated seconds per graph measurement (default 5)')
+    bench.add_argument('--rt-priority', type=lambda t: 0 if t == '0' else checks.rt_priority(t),
+                       default=10, metavar='N',
+                       help='SCHED_FIFO priority of the graph runs measured under real-time '
+                       'scheduling (default 10; 0: none, as where it is not permitted)')
     bench.add_argument('--json', action='store_true', help='print the results as JSON')
     bench.add_argument('--domain-id', type=checks.domain_id, default=None,
                        help='ROS domain of every graph it starts, one after the other (default: '
@@ -326,6 +337,7 @@ def _offline_notes(label, laws, observers, quiet):
 
 
 def cmd_run(args):
+    from .graph import check_rt_priority
     from .launcher import graph_processes, refuse_used_folder, run_dir_for, run_graph
     scenario = Scenario(args.scenario, args.overrides)
     checks.check_window(args.window, scenario.plant['duration'], 'the run')
@@ -334,6 +346,8 @@ def cmd_run(args):
     base = Path(args.out) if args.out else (run_dir_for(scenario, 'compare') if args.compare
                                             else None)
     compose = checks.compose_groups(args.compose)
+    if args.rt_priority:
+        check_rt_priority(args.rt_priority)
     for controllers in asked.values():    # what the launcher would refuse, before a run starts
         graph_processes(scenario, controllers, compose)
     if args.record:
@@ -351,7 +365,7 @@ def cmd_run(args):
         snapshots, metrics, info = run_graph(scenario, controllers, mode=args.mode,
                                              domain_id=args.domain_id, out_dir=out,
                                              progress=not args.quiet, record=args.record,
-                                             compose=compose)
+                                             compose=compose, rt_priority=args.rt_priority)
         results[name], runs[name] = (snapshots, metrics), info
     extra = {'runs': runs}
     if args.compare and args.record:

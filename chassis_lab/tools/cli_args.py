@@ -90,6 +90,17 @@ def names(text, option):
     return items
 
 
+def rt_priority(text):
+    """A SCHED_FIFO priority, 1-99 (whether this user may use it is checked before a run)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a whole number') from None
+    if not 1 <= value <= 99:
+        raise argparse.ArgumentTypeError(f'{value} is outside 1-99, the SCHED_FIFO priorities')
+    return value
+
+
 def process_group(text):
     """A --compose value: ``all`` or NODE+NODE[+...], each a node a container holds."""
     from ..nodes.container import NODES

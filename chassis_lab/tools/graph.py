@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+from ..core.params import ParameterError
 from ..nodes.runtime import PARENT_ENV
 
 #: the entry module of each node
@@ -36,6 +37,35 @@ def pick_domain_id(avoid=()):
     return random.choice(choices)
 
 
+def check_rt_priority(priority):
+    """ParameterError unless processes started from here can run under SCHED_FIFO at
+    ``priority`` (Linux; root, CAP_SYS_NICE or an rtprio limit, ``ulimit -r``). Tried on this
+    process and undone at once."""
+    if not hasattr(os, 'sched_setscheduler'):
+        raise ParameterError('--rt-priority: real-time scheduling (SCHED_FIFO) needs Linux')
+    low, high = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
+    if not low <= priority <= high:
+        raise ParameterError(f'--rt-priority {priority}: SCHED_FIFO priorities are {low}-{high}')
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError:
+        raise ParameterError(f'--rt-priority {priority}: this user may not use real-time '
+                             'scheduling (SCHED_FIFO needs root, CAP_SYS_NICE or an rtprio '
+                             'limit, ulimit -r)') from None
+    os.sched_setscheduler(0, policy, param)
+
+
+def _run_under_fifo(pid, priority):
+    """SCHED_FIFO at ``priority`` for every thread of process ``pid`` (threads it makes later
+    inherit it from theirs)."""
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        try:
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+        except ProcessLookupError:      # a thread that has ended
+            pass
+
+
 def cpu_seconds(pid):
     """User + system CPU time of a live process (s), from /proc; None when it is gone."""
     try:
@@ -48,10 +78,13 @@ def cpu_seconds(pid):
 class NodeProcesses:
     """The node processes of one run; every one is stopped by :meth:`stop_all`, also on errors."""
 
-    def __init__(self, log_dir, env):
+    def __init__(self, log_dir, env, rt_priority=0):
+        """``rt_priority`` > 0: every process runs under SCHED_FIFO at that priority
+        (:func:`check_rt_priority` first)."""
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = env
+        self.rt_priority = rt_priority
         self.procs = {}
 
     def start(self, name, params_files, ros_args=(), nodes=None):
@@ -67,10 +100,13 @@ class NodeProcesses:
         cmd += list(ros_args)
         log = open(self.log_dir / f'{name}.log', 'w')
         env = dict(self.env, **{PARENT_ENV: str(os.getpid())})
-        self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                            stdin=subprocess.DEVNULL, start_new_session=True)
+        proc = self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log,
+                                                   stderr=subprocess.STDOUT,
+                                                   stdin=subprocess.DEVNULL, start_new_session=True)
         log.close()
-        return self.procs[name]
+        if self.rt_priority:     # at once: the interpreter has not started its threads yet
+            _run_under_fifo(proc.pid, self.rt_priority)
+        return proc
 
     def log_tail(self, name, lines=15):
         """The last lines a node printed."""

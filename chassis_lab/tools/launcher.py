@@ -18,7 +18,7 @@ from ..bag.recorder import RECORDER_NODE
 from ..config import write_params_file
 from ..core.params import ParameterError
 from ..core.scenario import PLANT_NODE, run_metrics, substeps
-from .graph import NodeProcesses, isolated_env, pick_domain_id
+from .graph import NodeProcesses, check_rt_priority, isolated_env, pick_domain_id
 
 OBSERVER_NODE = 'chassis_lab_observer'
 
@@ -33,13 +33,15 @@ def run_dir_for(scenario, label, base='runs'):
 
 
 def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=None,
-              progress=True, stats=False, record=True, compose=()):
+              progress=True, stats=False, record=True, compose=(), rt_priority=0):
     """Run ``scenario`` through the node graph under ``controllers`` (a list of names; one name:
     the scenario's controllers with it replacing the one of its kind; None: the scenario's);
     return (snapshots, metrics, info).
 
     One process per node, but for the groups of node names in ``compose``
-    (:func:`process_groups`): each group runs in one process on one executor.
+    (:func:`process_groups`): each group runs in one process on one executor. ``rt_priority``
+    > 0: every node process runs under SCHED_FIFO at that priority (ParameterError before
+    anything starts where that is not permitted).
 
     With ``record``, the run folder also gets recording.mcap and, read back from it, report.md
     with its plots; ``info['recording']`` says where and what the recorder dropped.
@@ -49,6 +51,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     scenario.laws(controllers)   # refuse bad weights before anything starts
     scenario.observers(controllers)
     plant_group = next(g for g in groups if PLANT_NODE in g)
+    if rt_priority:
+        check_rt_priority(rt_priority)
     label = '+'.join(controllers)
     out = Path(out_dir) if out_dir else run_dir_for(scenario, label)
     if record:
@@ -73,7 +77,7 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     from ..nodes.runtime import LeanExecutor
     from .observer import StateObserver
 
-    procs = NodeProcesses(out / 'logs', env)
+    procs = NodeProcesses(out / 'logs', env, rt_priority)
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     context = rclpy.Context()   # our own, so a caller's rclpy is left alone
     rclpy.init(context=context)
@@ -151,7 +155,7 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     metrics = run_metrics(scenario.plant, scenario.vehicle, snapshots)
     info = {'run_dir': str(out), 'domain_id': domain, 'wall_s': wall, 'startup_s': startup,
             'real_time_factor': scenario.plant['duration'] / max(wall - startup, 1e-9),
-            'cpu_s': cpu, 'processes': {('+'.join(g) if g is not plant_group else PLANT_NODE): g
+            'cpu_s': cpu, 'rt_priority': rt_priority, 'processes': {('+'.join(g) if g is not plant_group else PLANT_NODE): g
                                         for g in groups},
             'exited_during_run': exited}
     if stats and stats_path.exists():
