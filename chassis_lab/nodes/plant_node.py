@@ -24,9 +24,11 @@ from ..core.timing import SimTimeSchedule, latency_summary, period_stats
 from .ros_params import declare_and_validate
 from .runtime import LeanNode, NodeEntry, run_nodes
 
-# A short writer history keeps Fast DDS piggybacking heartbeats, so acknowledgements (and the
-# final wait for them) are prompt; subscribers buffer in their own, deeper, history.
-STATE_QOS = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
+# The writer keeps a second of lockstep states, so that a reader that lost some (one whose match
+# completed a little after the plant saw it in the graph, a starved one) gets them again: with
+# 20, a plant at 2 400 steps/s lost the launcher's observer 8-126 states now and then. A deeper
+# history slows the final acknowledgements, which the plant waits for at most exit_ack_timeout.
+STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 # Latched, like robot_description: a late subscriber (a recorder) still gets it.
 DESCRIPTION_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,

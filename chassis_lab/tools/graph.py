@@ -56,12 +56,13 @@ def check_rt_priority(priority):
     os.sched_setscheduler(0, policy, param)
 
 
-def _run_under_fifo(pid, priority):
+def set_scheduling(pid, priority):
     """SCHED_FIFO at ``priority`` for every thread of process ``pid`` (threads it makes later
-    inherit it from theirs)."""
+    inherit it from theirs); ``priority`` 0: the normal scheduler (SCHED_OTHER)."""
+    policy = os.SCHED_FIFO if priority else os.SCHED_OTHER
     for tid in os.listdir(f'/proc/{pid}/task'):
         try:
-            os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+            os.sched_setscheduler(int(tid), policy, os.sched_param(priority))
         except ProcessLookupError:      # a thread that has ended
             pass
 
@@ -79,19 +80,20 @@ class NodeProcesses:
     """The node processes of one run; every one is stopped by :meth:`stop_all`, also on errors."""
 
     def __init__(self, log_dir, env, rt_priority=0):
-        """``rt_priority`` > 0: every process runs under SCHED_FIFO at that priority
-        (:func:`check_rt_priority` first)."""
+        """``rt_priority`` > 0: the processes run under SCHED_FIFO at that priority unless
+        :meth:`start` is given another (:func:`check_rt_priority` first)."""
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.env = env
         self.rt_priority = rt_priority
         self.procs = {}
 
-    def start(self, name, params_files, ros_args=(), nodes=None):
+    def start(self, name, params_files, ros_args=(), nodes=None, rt_priority=None):
         """Start node ``name`` as its own process (own session, so a Ctrl-C reaches only us),
         told our process id so that it ends when we do, even killed (``runtime.end_with_parent``).
         With ``nodes`` (several names), the process is a container of those nodes
-        (``nodes/container.py``), known here as ``name``."""
+        (``nodes/container.py``), known here as ``name``. ``rt_priority``: this process's
+        SCHED_FIFO priority, if not the one given at construction."""
         module = ([CONTAINER_MODULE, *nodes] if nodes and len(nodes) > 1
                   else [NODE_MODULES[nodes[0] if nodes else name]])
         cmd = [sys.executable, '-m', *module, '--ros-args']
@@ -104,8 +106,9 @@ class NodeProcesses:
                                                    stderr=subprocess.STDOUT,
                                                    stdin=subprocess.DEVNULL, start_new_session=True)
         log.close()
-        if self.rt_priority:     # at once: the interpreter has not started its threads yet
-            _run_under_fifo(proc.pid, self.rt_priority)
+        priority = self.rt_priority if rt_priority is None else rt_priority
+        if priority:     # at once: the interpreter has not started its threads yet
+            set_scheduling(proc.pid, priority)
         return proc
 
     def log_tail(self, name, lines=15):

@@ -18,7 +18,7 @@ from ..bag.recorder import RECORDER_NODE
 from ..config import write_params_file
 from ..core.params import ParameterError
 from ..core.scenario import PLANT_NODE, run_metrics, substeps
-from .graph import NodeProcesses, check_rt_priority, isolated_env, pick_domain_id
+from .graph import NodeProcesses, check_rt_priority, isolated_env, pick_domain_id, set_scheduling
 
 OBSERVER_NODE = 'chassis_lab_observer'
 
@@ -40,8 +40,9 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
 
     One process per node, but for the groups of node names in ``compose``
     (:func:`process_groups`): each group runs in one process on one executor. ``rt_priority``
-    > 0: every node process runs under SCHED_FIFO at that priority (ParameterError before
-    anything starts where that is not permitted).
+    > 0: the plant's process runs under SCHED_FIFO at that priority, the other node processes
+    and this one (for the run) one below, so that the plant's ticks come first and the observer
+    is not starved (ParameterError before anything starts where that is not permitted).
 
     With ``record``, the run folder also gets recording.mcap and, read back from it, report.md
     with its plots; ``info['recording']`` says where and what the recorder dropped.
@@ -77,13 +78,16 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     from ..nodes.runtime import LeanExecutor
     from .observer import StateObserver
 
-    procs = NodeProcesses(out / 'logs', env, rt_priority)
+    below = max(rt_priority - 1, 1) if rt_priority else 0
+    procs = NodeProcesses(out / 'logs', env, below)
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     context = rclpy.Context()   # our own, so a caller's rclpy is left alone
     rclpy.init(context=context)
     observer = StateObserver(OBSERVER_NODE, context=context)
     executor = LeanExecutor(context=context)
     executor.add_node(observer)
+    if rt_priority:
+        set_scheduling(os.getpid(), below)
     try:
         if record:
             procs.start(RECORDER_NODE, params_files)
@@ -99,7 +103,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
                 _spin_until(executor, procs,
                             lambda t=spec.topic: observer.subscribes(RECORDER_NODE, '/' + t),
                             f'the recorder to subscribe to {spec.topic}')
-        plant = procs.start(PLANT_NODE, params_files, nodes=plant_group)
+        plant = procs.start(PLANT_NODE, params_files, nodes=plant_group,
+                            rt_priority=rt_priority or None)
         steps = round(scenario.plant['duration'] / scenario.plant['dt'])
         # real time publishes once per control period of `substeps` integration steps
         published = steps // (substeps(plant_values) if plant_values['mode'] == 'realtime' else 1) + 1
@@ -151,6 +156,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         observer.destroy_node()
         rclpy.try_shutdown(context=context)
         signal.signal(signal.SIGTERM, previous)
+        if rt_priority:
+            set_scheduling(os.getpid(), 0)
 
     metrics = run_metrics(scenario.plant, scenario.vehicle, snapshots)
     info = {'run_dir': str(out), 'domain_id': domain, 'wall_s': wall, 'startup_s': startup,
