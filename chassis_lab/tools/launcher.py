@@ -162,8 +162,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     metrics = run_metrics(scenario.plant, scenario.vehicle, snapshots)
     info = {'run_dir': str(out), 'domain_id': domain, 'wall_s': wall, 'startup_s': startup,
             'real_time_factor': scenario.plant['duration'] / max(wall - startup, 1e-9),
-            'cpu_s': cpu, 'rt_priority': rt_priority, 'processes': {('+'.join(g) if g is not plant_group else PLANT_NODE): g
-                                        for g in groups},
+            'cpu_s': cpu, 'rt_priority': rt_priority,
+            'processes': {PLANT_NODE if g is plant_group else '+'.join(g): g for g in groups},
             'exited_during_run': exited}
     if stats and stats_path.exists():
         info['plant'] = json.loads(stats_path.read_text())
