@@ -63,6 +63,7 @@ def test_a_container_refuses_an_unknown_node():
     result = subprocess.run([sys.executable, '-m', 'chassis_lab.nodes.container', 'plant_node',
                              'nobody_node'], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2 and "invalid choice: 'nobody_node'" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
 
 
 def test_rt_priority_puts_every_thread_of_a_node_under_sched_fifo(tmp_path):

@@ -323,8 +323,13 @@ def test_whole_graph_on_the_full_car_equals_offline(tmp_path, compose):
                    for g, o in zip(graph, offline)) <= 1e-9, field
     assert info['recording']['missing_states'] == 0 and not info['recording']['dropped']
     assert observers['faults'].verdict.failed == ('rr',)
-    statuses = load_run(info['recording']['path']).statuses
+    recorded = load_run(info['recording']['path'])
+    statuses = recorded.statuses
     assert statuses['fdd_node/rr'].message.startswith('torque actuator failed since 2.9')
+    # every answer recorded, the last state's too (in a container, the nodes beside the plant
+    # answer it before their process ends with the plant's run)
+    for topic in ('/suspension/force_cmd', '/dyc/torque_cmd', '/fdd/faults'):
+        assert recorded.recording.topics[topic].count == len(graph), topic
     assert all(s.torque[3] == 0.0 for s in graph if s.t > 2.5005)
     assert {'heave_acc_rms', 'roll_acc_rms', 'beta_peak', 'cones_hit'} <= set(metrics)
     assert not processes_mentioning(str(out))

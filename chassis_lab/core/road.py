@@ -196,7 +196,8 @@ def iso8608_road(road_class, length, seed, spacing=0.05, coherence='isotropic',
 
     Each track is a sum of harmonics at n = k/length inside :data:`ISO8608_BAND`, the left one
     with amplitudes √(2 Gd(n) Δn) and uniform random phases drawn from
-    ``numpy.random.default_rng(seed)`` (the same seed gives the same road). ``coherence``:
+    ``numpy.random.default_rng(seed)`` (the same seed and length give the same road; another
+    length moves every harmonic, so a shorter run does not drive the start of a longer one's road). ``coherence``:
 
     - ``isotropic`` (default): the right track is ρ(n)·left + √(1 − ρ²(n))·other, with `other`
       a second independent track of the same spectrum and ρ the coherence of an isotropic road

@@ -82,7 +82,7 @@ PLANT_PARAMS = (
     Param('road.bump.tracks', 'both', 'which wheel tracks the bump spans',
           choices=('both', 'left', 'right')),
     Param('road.iso8608.class', 'C', 'ISO 8608 road class', choices=tuple('ABCDEFGH')),
-    Param('road.iso8608.seed', 1, 'random seed of the road (same seed, same road)', '', 0, 2**31),
+    Param('road.iso8608.seed', 1, 'random seed of the road (same seed, speed and duration, same road: the road is as long as the run, its harmonics at k/length)', '', 0, 2**31),
     Param('road.iso8608.spacing', 0.05, 'sample spacing of the road profile; at most '
           f'{roads.ISO8608_MAX_SPACING:g} m, where reading it linearly between samples keeps the '
           f'band top ({roads.ISO8608_BAND[1]:g} cycle/m) within 1 dB', 'm', 0.001,

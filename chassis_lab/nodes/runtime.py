@@ -8,6 +8,7 @@ import gc
 import os
 import signal
 import sys
+import time
 from typing import Callable
 
 import rclpy
@@ -243,13 +244,19 @@ def start_nodes(entries, args=None):
     return nodes
 
 
+#: s a container spins its other nodes after the plant's run has ended
+LINGER = 0.3
+
+
 def run_nodes(entries, args=None):
     """A process's main(): build the nodes of ``entries`` (:func:`start_nodes`) and spin them on
     one :class:`LeanExecutor` until the first node with a ``done`` future has its result (then
-    exit with it; 130 when interrupted before) or, without one, until SIGINT/SIGTERM (exit 0).
+    exit with it, after :data:`LINGER` s more for the other nodes; 130 when interrupted before)
+    or, without one, until SIGINT/SIGTERM (exit 0).
     On the way out every node's ``close()`` is called, also when spinning failed."""
     nodes = start_nodes(entries, args)
-    ending = next((n.done for n in nodes if hasattr(n, 'done')), None)
+    ender = next((n for n in nodes if hasattr(n, 'done')), None)
+    ending = ender.done if ender is not None else None
     executor = LeanExecutor()
     for node in nodes:
         executor.add_node(node)
@@ -260,10 +267,17 @@ def run_nodes(entries, args=None):
         else:
             executor.spin_until_future_complete(ending)
             code = ending.result() if ending.done() else 1
+            if ending.done() and len(nodes) > 1:
+                # the others answer what its last step sent them, as they would in a process
+                # of their own, and those answers go out before this process ends
+                executor.remove_node(ender)
+                deadline = time.monotonic() + LINGER
+                while (left := deadline - time.monotonic()) > 0:
+                    executor.spin_once(timeout_sec=left)
     except SPIN_ERRORS as e:
         if not interrupted(e):
             raise
-        code = 130 if ending is not None and not ending.done() else 0
+        code = 130 if ending is not None and not ending.done() else code
     finally:
         for node in nodes:
             if hasattr(node, 'close'):

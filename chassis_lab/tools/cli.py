@@ -90,10 +90,12 @@ def build_parser():
                      'process: faster on a small machine (see chassis-lab bench). The recorder '
                      'always runs alone')
     run.add_argument('--rt-priority', type=checks.rt_priority, default=0, metavar='N',
-                     help='run every node process under real-time scheduling (SCHED_FIFO) at '
-                     'priority N (1-99; needs root, CAP_SYS_NICE or ulimit -r): a woken node runs '
-                     'at once, which holds real-time rates the normal scheduler does not (see '
-                     'chassis-lab bench). Default: normal scheduling')
+                     help='run the node processes under real-time scheduling (SCHED_FIFO): the '
+                     "plant's at priority N, the others and the launcher at N-1 (at least 1) so "
+                     "that the plant's ticks come first (1-99; needs root, CAP_SYS_NICE or "
+                     'ulimit -r). A woken node runs at once, which holds real-time rates the '
+                     'normal scheduler does not (see chassis-lab bench). Default: normal '
+                     'scheduling')
     run.add_argument('--no-record', dest='record', action='store_false',
                      help='do not record the run (no recording.mcap, no report.md)')
     run.add_argument('--quiet', action='store_true', help='no progress output')
@@ -256,7 +258,8 @@ def build_parser():
     bench.add_argument('--rt-priority', type=lambda t: 0 if t == '0' else checks.rt_priority(t),
                        default=10, metavar='N',
                        help='SCHED_FIFO priority of the graph runs measured under real-time '
-                       'scheduling (default 10; 0: none, as where it is not permitted)')
+                       'scheduling (as run --rt-priority; default 10). 0 leaves those runs out, '
+                       'as does a user who may not use real-time scheduling')
     bench.add_argument('--json', action='store_true', help='print the results as JSON')
     bench.add_argument('--domain-id', type=checks.domain_id, default=None,
                        help='ROS domain of every graph it starts, one after the other (default: '

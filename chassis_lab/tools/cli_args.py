@@ -102,16 +102,24 @@ def rt_priority(text):
 
 
 def process_group(text):
-    """A --compose value: ``all`` or NODE+NODE[+...], each a node a container holds."""
+    """A --compose value: ``all`` or NODE+NODE[+...], each a node a container holds once (the
+    launcher refuses the recorder itself, saying why)."""
+    from ..bag.recorder import RECORDER_NODE
     from ..nodes.container import NODES
     if text == 'all':
         return text
     group = [name.strip() for name in text.split('+')]
-    unknown = [name for name in group if name not in NODES]
-    if unknown or len(group) < 2:
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: expected 'all' or two or more of {', '.join(NODES)} joined by '+'"
-            + (f" ({', '.join(unknown)} is none)" if unknown else ''))
+    expected = (f"expected 'all' or two or more of "
+                f"{', '.join(n for n in NODES if n != RECORDER_NODE)} joined by '+'")
+    unknown = [name or 'an empty name' for name in group if name not in NODES]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"{text!r}: {' and '.join(unknown)} is not a node; "
+                                         f"{expected}")
+    twice = sorted({name for name in group if group.count(name) > 1})
+    if twice:
+        raise argparse.ArgumentTypeError(f"{text!r}: {', '.join(twice)} twice")
+    if len(group) < 2:
+        raise argparse.ArgumentTypeError(f"{text!r}: one node is a process already; {expected}")
     return group
 
 
