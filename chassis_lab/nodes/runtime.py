@@ -62,6 +62,10 @@ def take_waiting(sub):
             yield taken
 
 
+#: s, the longest LeanExecutor waits before it looks whether the context has been shut down
+SHUTDOWN_POLL = 0.1
+
+
 class _WaitPlan:
     """What :class:`LeanExecutor` waits on for one set of entities, and its wait set."""
 
@@ -145,7 +149,11 @@ class LeanExecutor(SingleThreadedExecutor):
             wait_set.add_service(handle)
         for guard in plan.guards:
             wait_set.add_guard_condition(guard.handle)
-        wait_set.wait(timeout_sec_to_nsec(timeout_sec))
+        # Never blindly forever: rclpy's signal thread can wake this wait before it has shut the
+        # context down, and nothing may wake it again (a container of idle controllers once
+        # outlived SIGTERM that way); each look costs microseconds.
+        wait_set.wait(timeout_sec_to_nsec(SHUTDOWN_POLL if timeout_sec is None
+                                          else min(timeout_sec, SHUTDOWN_POLL)))
         if self._is_shutdown:
             return
         if not self._context.ok():
