@@ -42,16 +42,20 @@ def count(text):
     return int(value)
 
 
-def domain_id(text):
-    """A ROS_DOMAIN_ID that Fast DDS accepts with discovery on this host: 0–101."""
+def whole_number(text, low, high, what):
+    """An integer in [``low``, ``high``]; ``what`` names the range in the refusal."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f'{text!r} is not a whole number') from None
-    if not 0 <= value <= 101:
-        raise argparse.ArgumentTypeError(f'{value} is outside 0-101, the domain ids Fast DDS can '
-                                         'use on one host')
+    if not low <= value <= high:
+        raise argparse.ArgumentTypeError(f'{value} is outside {low}-{high}, {what}')
     return value
+
+
+def domain_id(text):
+    """A ROS_DOMAIN_ID that Fast DDS accepts with discovery on this host: 0–101."""
+    return whole_number(text, 0, 101, 'the domain ids Fast DDS can use on one host')
 
 
 #: the file types matplotlib writes (the --plot file's suffix picks one)
@@ -92,13 +96,7 @@ def names(text, option):
 
 def rt_priority(text):
     """A SCHED_FIFO priority, 1-99 (whether this user may use it is checked before a run)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a whole number') from None
-    if not 1 <= value <= 99:
-        raise argparse.ArgumentTypeError(f'{value} is outside 1-99, the SCHED_FIFO priorities')
-    return value
+    return whole_number(text, 1, 99, 'the SCHED_FIFO priorities')
 
 
 def process_group(text):
