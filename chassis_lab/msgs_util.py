@@ -105,7 +105,7 @@ def time_to_ns(stamp):
 
 def header_stamp_ns(msg):
     """The header stamp (ns) of a stamped message, or of its CDR bytes."""
-    if isinstance(msg, (bytes, bytearray, memoryview)):
+    if isinstance(msg, SERIALIZED):
         return cdr_stamp_ns(msg)
     return time_to_ns(msg.header.stamp)
 
@@ -113,15 +113,22 @@ def header_stamp_ns(msg):
 def clock_msg(ns, cdr=False):
     """rosgraph_msgs/Clock at ``ns`` (with ``cdr``, its serialized bytes)."""
     if cdr:
-        return _CDR_LE + struct.pack('<iI', *divmod(int(ns), 1_000_000_000))
+        return _CDR_LE + _cdr_time(ns)
     return Clock(clock=ns_to_time(ns))
 
 
 # --- JointState as CDR bytes -------------------------------------------------------------------
 
 _CDR_LE = b'\x00\x01\x00\x00'      # encapsulation: plain CDR, little endian
+#: what a serialized message comes as (a raw subscription's bytes, a recording's)
+SERIALIZED = (bytes, bytearray, memoryview)
 _NAME_BLOCKS = {}       # (frame_id, names) → their CDR: frame_id, the names' count, the names
 _KNOWN_NAMES = {}       # count → [(the names' CDR, names)] of the layouts chassis_lab sends
+
+
+def _cdr_time(ns):
+    """builtin_interfaces/Time of integer nanoseconds ``ns`` in CDR (sec, nanosec)."""
+    return struct.pack('<iI', *divmod(int(ns), 1_000_000_000))
 
 
 def _cdr_string(text, pad=True):
@@ -152,8 +159,7 @@ def _joint_state(stamp_ns, names, position=(), velocity=(), effort=(), frame_id=
         msg.velocity = np.asarray(velocity, dtype=float)
         msg.effort = np.asarray(effort, dtype=float)
         return msg
-    parts = [_CDR_LE, struct.pack('<iI', *divmod(int(stamp_ns), 1_000_000_000)),
-             _names_block(frame_id, names)]
+    parts = [_CDR_LE, _cdr_time(stamp_ns), _names_block(frame_id, names)]
     at = 8 + len(parts[2])            # alignment counts from the end of the encapsulation
     for values in (position, velocity, effort):
         values = np.asarray(values, dtype='<f8')
@@ -189,7 +195,7 @@ def _joint_state_of(data):
     """A view of the JointState in CDR bytes ``data`` (its header.stamp, header.frame_id, name,
     position, velocity, effort; the arrays read-only float arrays), or a message unchanged;
     MessageError for bytes that are no JointState."""
-    if not isinstance(data, (bytes, bytearray, memoryview)):
+    if not isinstance(data, SERIALIZED):
         return data
     try:
         if data[0] != 0 or data[1] not in (0, 1):
