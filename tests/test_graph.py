@@ -412,3 +412,87 @@ def test_fdd_node_waits_for_late_commands_in_lockstep(tmp_path):
     assert all(np.array_equal(g.residual, e.residual) and np.array_equal(g.delivered, e.delivered)
                for g, e in zip(got, expected))
     assert max(abs(e.residual).max() for e in expected) > 0.5            # the outage is in view
+
+
+def _lockstep_peer(tmp_path, node_name, controllers, ins, out, steps):
+    """Start ``node_name`` (lockstep parameters of DLC_OUTAGE with ``controllers``) against a test
+    node that publishes on ``ins`` and subscribes to ``out``; run ``steps(publish, answers,
+    ex)`` with ``publish(topic, msg)`` and the list of answers' stamps (s)."""
+    from chassis_lab.tools.launcher import graph_parameters
+    scenario = Scenario(DLC_OUTAGE, ['duration=0.1'])
+    sections = {node_name: graph_parameters(scenario, controllers, 'lockstep')[node_name]}
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    with graph_node('lockstep_peer') as (node, ex), node_processes(tmp_path, sections) as (procs, params):
+        answers = []
+        sub = node.create_subscription(JointState, out,
+                                       lambda m: answers.append(round(mu.header_stamp_ns(m) * 1e-9, 6)), qos)
+        pubs = {t: node.create_publisher(JointState, t, qos) for t in ins}
+        procs.start(node_name, [params])
+        assert spin_until(ex, lambda: sub.get_publisher_count()
+                          and all(p.get_subscription_count() for p in pubs.values()), 20)
+        steps(lambda topic, msg: pubs[topic].publish(msg), answers, ex)
+        assert procs.procs[node_name].poll() is None
+
+
+def _dlc_snaps(n):
+    from chassis_lab.tools.offline import offline_setup
+    plant = offline_setup(Scenario(DLC_OUTAGE, ['duration=0.1']), 'rsmc')[0]
+    codec = mu.StateCodec.of(plant)
+    snaps = [plant.snapshot()]
+    for _ in range(n - 1):
+        plant.step({})
+        snaps.append(plant.snapshot())
+    return [codec.encode(s) for s in snaps], snaps
+
+
+def _answers_become(ex, answers, expected):
+    """Spin until ``answers`` is ``expected``, then a little longer: nothing more may come."""
+    spin_until(ex, lambda: len(answers) >= len(expected), 10)
+    spin_until(ex, lambda: len(answers) > len(expected), 0.3)
+    assert answers == expected
+
+
+def test_fdd_node_answers_a_resent_state_with_its_last_two_verdicts(tmp_path):
+    """The plant re-sends the state it waits on; yaw_smc_node may lack the verdict to the state
+    before it (lost as its subscription matched), so fdd_node publishes its last two verdicts
+    again, and a re-sent state it still holds is answered once, not twice."""
+    msgs, snaps = _dlc_snaps(3)
+    zero = mu.encode_corner_command(0, np.zeros(4))
+
+    def steps(publish, answers, ex):
+        publish('vehicle/state', msgs[0])
+        _answers_become(ex, answers, [0.0])
+        publish('dyc/torque_cmd', zero)
+        publish('vehicle/state', msgs[1])
+        _answers_become(ex, answers, [0.0, 0.001])
+        publish('vehicle/state', msgs[1])                      # re-sent: both again
+        _answers_become(ex, answers, [0.0, 0.001, 0.0, 0.001])
+        publish('vehicle/state', msgs[2])                      # waits for command 1 ...
+        publish('vehicle/state', msgs[2])                      # ... re-sent meanwhile
+        _answers_become(ex, answers, [0.0, 0.001] * 3)
+        publish('dyc/torque_cmd', mu.encode_corner_command(snaps[1].stamp_ns, np.zeros(4)))
+        _answers_become(ex, answers, [0.0, 0.001] * 3 + [0.002])
+    _lockstep_peer(tmp_path, 'fdd_node', ['smc'], ['vehicle/state', 'dyc/torque_cmd'],
+                   'fdd/faults', steps)
+
+
+def test_yaw_node_answers_a_resent_state_with_its_last_two_commands(tmp_path):
+    """rsmc in lockstep waits for the verdict to the state before; a state re-sent meanwhile
+    gets the last command again (fdd_node may lack it) and is answered once the verdict is
+    there, once."""
+    msgs, snaps = _dlc_snaps(2)
+    fdd = Scenario(DLC_OUTAGE, ['duration=0.1']).observers(['rsmc'])['faults']
+    verdict = mu.faults_msg(fdd.update(snaps[0], {}))
+
+    def steps(publish, answers, ex):
+        publish('vehicle/state', msgs[0])
+        _answers_become(ex, answers, [0.0])
+        publish('vehicle/state', msgs[1])                      # waits for verdict 0 ...
+        publish('vehicle/state', msgs[1])                      # ... re-sent meanwhile
+        _answers_become(ex, answers, [0.0, 0.0])
+        publish('fdd/faults', verdict)
+        _answers_become(ex, answers, [0.0, 0.0, 0.001])
+        publish('vehicle/state', msgs[1])                      # re-sent: both again
+        _answers_become(ex, answers, [0.0, 0.0, 0.001, 0.0, 0.001])
+    _lockstep_peer(tmp_path, 'yaw_smc_node', ['rsmc'], ['vehicle/state', 'fdd/faults'],
+                   'dyc/torque_cmd', steps)

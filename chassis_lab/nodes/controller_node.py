@@ -8,7 +8,7 @@ from .. import msgs_util as mu
 from ..config import load_vehicle
 from ..core.timing import SimTimeSchedule
 from .ros_params import declare_and_validate
-from .runtime import LeanNode, decoded
+from .runtime import Answers, LeanNode, decoded
 
 COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 # Deep enough that a replayed recording (open loop, 1 kHz) survives a second of this node being
@@ -32,7 +32,7 @@ class ControllerNode(LeanNode):
         self.diag_schedule = SimTimeSchedule(values['diagnostics_rate'], skip_zero=True)
         # every step's messages travel as CDR bytes (msgs_util): no conversion to Python messages
         self.create_subscription(JointState, 'vehicle/state', self.on_state, STATE_QOS, raw=True)
-        self.answered = (None, None)   # (stamp, command): a re-sent state gets the same answer
+        self.answers = Answers(self.pub)   # a re-sent state gets the same answers again
         self.get_logger().info(f"law {values['law']} on vehicle {values['vehicle']}, {limit} "
                                f"{values[limit]:g}")
 
@@ -42,15 +42,12 @@ class ControllerNode(LeanNode):
             self.answer(snap)
 
     def answer(self, snap, **inputs):
-        """Publish the law's command for a state (the same again for a re-sent state: a law may
-        keep history, which must see each state once)."""
-        if self.answered[0] == snap.stamp_ns:
-            self.pub.publish(self.answered[1])
+        """Publish the law's command for a state (for a re-sent state the last commands again: a
+        law may keep history, which must see each state once)."""
+        if self.answers.resent(snap.stamp_ns):
             return
-        command = mu.encode_corner_command(snap.stamp_ns, self.law.command(snap, **inputs),
-                                           cdr=True)
-        self.answered = (snap.stamp_ns, command)
-        self.pub.publish(command)
+        self.answers.publish(snap.stamp_ns, mu.encode_corner_command(
+            snap.stamp_ns, self.law.command(snap, **inputs), cdr=True))
         self.after_command(snap)
         if self.diag_schedule.due(snap.stamp_ns):
             self.diag_pub.publish(mu.diagnostics_msg(

@@ -15,7 +15,7 @@ from ..core.fdd import build_fdd, wheel_statuses
 from ..core.params import ParameterError
 from ..core.timing import SimTimeSchedule
 from .ros_params import declare_and_validate
-from .runtime import LeanNode, NodeEntry, decoded, run_nodes
+from .runtime import Answers, LeanNode, NodeEntry, decoded, run_nodes
 
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: real time (``command_wait`` false): states waiting for a command beyond which the FDD goes on
@@ -34,7 +34,7 @@ class FddNode(LeanNode):
         self.diag_schedule = SimTimeSchedule(values['diagnostics_rate'], skip_zero=True)
         self.states, self.commands = deque(), {}
         self.previous = None            # stamp of the last state answered
-        self.answered = (None, None)    # (stamp, message): a re-sent state gets the same answer
+        self.answers = Answers(self.pub)   # a re-sent state gets the same answers again
         self.alarms = None
         self.dropped = 0
         self.create_subscription(JointState, 'vehicle/state', self.on_state, QOS, raw=True)
@@ -45,10 +45,7 @@ class FddNode(LeanNode):
 
     def on_state(self, msg):
         snap = decoded(self, mu.decode_state, msg, 'vehicle/state')
-        if snap is None:
-            return
-        if snap.stamp_ns == self.answered[0]:
-            self.pub.publish(self.answered[1])
+        if snap is None or self.answers.resent(snap.stamp_ns, self.states):
             return
         self.states.append(snap)
         self.drain()
@@ -83,9 +80,7 @@ class FddNode(LeanNode):
             self.states.popleft()
             self.previous = snap.stamp_ns
             self.commands = {k: v for k, v in self.commands.items() if k >= snap.stamp_ns}
-            msg = mu.faults_msg(verdict, cdr=True)
-            self.answered = (snap.stamp_ns, msg)
-            self.pub.publish(msg)
+            self.answers.publish(snap.stamp_ns, mu.faults_msg(verdict, cdr=True))
             changed = verdict.alarm != self.alarms
             self.alarms = verdict.alarm
             if self.diag_schedule.due(snap.stamp_ns) or changed:

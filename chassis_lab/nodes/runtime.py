@@ -2,6 +2,7 @@
 code 2; ending with the launcher that started it) and spin until Ctrl-C or an external
 shutdown, then clean up; and decoding an incoming message, ignoring a malformed one with a
 warning."""
+from collections import deque
 from dataclasses import dataclass
 import ctypes
 import gc
@@ -304,6 +305,35 @@ def decoded(node, decode, msg, topic):
     except mu.MessageError as e:
         node.get_logger().warn(f'ignored {topic}: {e}', throttle_duration_sec=1.0)
         return None
+
+
+class Answers:
+    """The last two answers a lockstep node published on ``pub``, for states the plant re-sends.
+
+    The plant re-sends the state it waits on when an answer is late; a message published before
+    its reader matched is lost for good, and the one missing can be the answer this node gave
+    to the state before (the verdict yaw_smc_node needs for the next command, the command
+    fdd_node needs for the next verdict). Waiting on state k, the plant holds every answer to
+    k-1, so each node's last two answers cover what any other node can lack.
+    """
+
+    def __init__(self, pub):
+        self.pub = pub
+        self.sent = deque(maxlen=2)    # (stamp ns, message), oldest first
+
+    def publish(self, stamp_ns, msg):
+        self.sent.append((stamp_ns, msg))
+        self.pub.publish(msg)
+
+    def resent(self, stamp_ns, waiting=()):
+        """True, after publishing the last two answers again, when the state of ``stamp_ns`` is
+        one already answered or among ``waiting`` (snapshots still unanswered)."""
+        if not (any(s == stamp_ns for s, _ in self.sent)
+                or any(w.stamp_ns == stamp_ns for w in waiting)):
+            return False
+        for _, msg in self.sent:
+            self.pub.publish(msg)
+        return True
 
 
 RCLError = rclpy_implementation.RCLError

@@ -38,7 +38,7 @@ class YawNode(ControllerNode):
         if not self.uses_faults:
             return super().on_state(msg)
         snap = decoded(self, mu.decode_state, msg, 'vehicle/state')
-        if snap is None:
+        if snap is None or self.answers.resent(snap.stamp_ns, self.waiting):
             return
         self.waiting.append(snap)
         self.drain()
