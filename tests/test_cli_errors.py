@@ -93,7 +93,9 @@ CASES = {
                'unknown option': (['--fast'], 'unrecognized arguments: --fast')},
     'bench': {'unknown option': (['--fast'], 'unrecognized arguments: --fast'),
               'out of range': (['--duration', '0'], 'in (0, 600] s'),
-              'too long': (['--duration', '1e9'], 'in (0, 600] s')},
+              'too long': (['--duration', '1e9'], 'in (0, 600] s'),
+              'rt priority range': (['--rt-priority', '100'], 'outside 0-99'),
+              'rt priority not whole': (['--rt-priority', 'high'], "'high' is not a whole number")},
 }
 
 

@@ -255,7 +255,7 @@ def build_parser():
         'minutes; keep the machine otherwise idle.')
     bench.add_argument('--duration', type=checks.bench_duration, default=5.0,
                        help='simulated seconds per graph measurement (default 5)')
-    bench.add_argument('--rt-priority', type=lambda t: 0 if t == '0' else checks.rt_priority(t),
+    bench.add_argument('--rt-priority', type=checks.bench_rt_priority,
                        default=10, metavar='N',
                        help='SCHED_FIFO priority of the graph runs measured under real-time '
                        'scheduling (as run --rt-priority; default 10). 0 leaves those runs out, '

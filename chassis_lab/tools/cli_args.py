@@ -99,6 +99,11 @@ def rt_priority(text):
     return whole_number(text, 1, 99, 'the SCHED_FIFO priorities')
 
 
+def bench_rt_priority(text):
+    """bench --rt-priority: 0 (no run under real-time scheduling) or a SCHED_FIFO priority."""
+    return whole_number(text, 0, 99, '0 (none) or a SCHED_FIFO priority')
+
+
 def process_group(text):
     """A --compose value: ``all`` or NODE+NODE[+...], each a node a container holds once (the
     launcher refuses the recorder itself, saying why)."""
