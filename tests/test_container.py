@@ -96,3 +96,32 @@ def test_rt_priority_puts_every_thread_of_a_node_under_sched_fifo(tmp_path):
             procs.stop_all()
             normal_procs.stop_all()
     assert os.sched_getscheduler(0) == os.SCHED_OTHER     # the check left this process alone
+
+
+LAUNCH_UNDER_BATCH = """
+import os, sys
+from chassis_lab.config import Scenario
+from chassis_lab.tools.launcher import run_graph
+os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
+run_graph(Scenario(sys.argv[1], ['duration=0.05']), 'passive', progress=False, record=False,
+          out_dir=sys.argv[2], rt_priority=5)
+print(sorted({os.sched_getscheduler(int(t)) for t in os.listdir('/proc/self/task')}))
+"""
+
+
+def test_the_launcher_gives_back_the_scheduling_it_was_started_with(tmp_path):
+    """run_graph(rt_priority=N) runs the launcher one below N for the run, then restores its
+    caller's policy (here SCHED_BATCH) on every thread, not the normal scheduler."""
+    import os
+    from chassis_lab.core.params import ParameterError
+    from chassis_lab.tools.graph import check_rt_priority, isolated_env
+    try:
+        check_rt_priority(5)
+    except ParameterError as e:
+        pytest.skip(f'this machine refuses real-time scheduling: {e}')
+    result = subprocess.run([sys.executable, '-c', LAUNCH_UNDER_BATCH,
+                             str(SCENARIOS / 'bump_80kmh.yaml'), str(tmp_path / 'run')],
+                            capture_output=True, text=True, timeout=120,
+                            env=isolated_env(os.environ['ROS_DOMAIN_ID']))
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split('\n')[-2] == str([os.SCHED_BATCH])

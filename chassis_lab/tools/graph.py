@@ -56,10 +56,12 @@ def check_rt_priority(priority):
     os.sched_setscheduler(0, policy, param)
 
 
-def set_scheduling(pid, priority):
+def set_scheduling(pid, priority, policy=None):
     """SCHED_FIFO at ``priority`` for every thread of process ``pid`` (threads it makes later
-    inherit it from theirs); ``priority`` 0: the normal scheduler (SCHED_OTHER)."""
-    policy = os.SCHED_FIFO if priority else os.SCHED_OTHER
+    inherit it from theirs); ``priority`` 0: the normal scheduler (SCHED_OTHER). ``policy``
+    another (``os.sched_getscheduler``), e.g. to restore what a process had."""
+    if policy is None:
+        policy = os.SCHED_FIFO if priority else os.SCHED_OTHER
     for tid in os.listdir(f'/proc/{pid}/task'):
         try:
             os.sched_setscheduler(int(tid), policy, os.sched_param(priority))

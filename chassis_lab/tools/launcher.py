@@ -86,7 +86,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     observer = StateObserver(OBSERVER_NODE, context=context)
     executor = LeanExecutor(context=context)
     executor.add_node(observer)
-    if rt_priority:
+    if rt_priority:   # restored afterwards: the caller's policy (SCHED_BATCH, say), not ours
+        before = os.sched_getparam(0).sched_priority, os.sched_getscheduler(0)
         set_scheduling(os.getpid(), below)
     try:
         if record:
@@ -157,7 +158,7 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         rclpy.try_shutdown(context=context)
         signal.signal(signal.SIGTERM, previous)
         if rt_priority:
-            set_scheduling(os.getpid(), 0)
+            set_scheduling(os.getpid(), *before)
 
     metrics = run_metrics(scenario.plant, scenario.vehicle, snapshots)
     info = {'run_dir': str(out), 'domain_id': domain, 'wall_s': wall, 'startup_s': startup,
