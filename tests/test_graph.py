@@ -79,6 +79,16 @@ def test_launcher_metrics_equal_offline_metrics(tmp_path):
     assert not processes_mentioning(str(out))                          # nothing left running
 
 
+def test_progress_ends_on_the_last_state_received(capsys):
+    """Off a terminal the progress is a line per 5 s of wall time; the run's end adds one at
+    the last state received (all 2 001 states of a 2 s run: 100 %, 2 s in 4 s of wall time)."""
+    from chassis_lab.tools.launcher import _Progress
+    progress = _Progress(2.0)
+    progress.show(1001, 2001, 1.0)            # within the first 5 s: nothing
+    progress.done(2001, 2001, 4.0)
+    assert capsys.readouterr().err == '  t =    2.00 / 2 s  (100.0 %)   0.50x real time\n'
+
+
 def test_compare_prints_one_table_with_changes(tmp_path):
     result = chassis_lab('run', BUMP, *SHORT, '--compare', 'passive,skyhook,lqr', '--quiet',
                          '--domain-id', domain(), '--out', tmp_path / 'cmp')

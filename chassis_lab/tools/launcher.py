@@ -135,8 +135,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         drain_until = time.monotonic() + 3.0
         while observer.received < published and time.monotonic() < drain_until:
             executor.spin_once(timeout_sec=0.05)
-        ticker.done()
         end = time.monotonic()
+        ticker.done(observer.received, published, end - (first_state or end))
         wall, startup = end - started, (first_state or end) - started
         if plant.returncode != 0:
             raise RunError(f'plant_node exited with code {plant.returncode}:\n'
@@ -341,6 +341,10 @@ class _Progress:
         print(('\r' + text) if self.tty else text, end='' if self.tty else '\n', file=sys.stderr,
               flush=True)
 
-    def done(self):
+    def done(self, received, expected, wall):
+        """The last line: where the run ended (100 % when every state came)."""
+        if self.enabled and received and wall > 0:
+            self.last = float('-inf')
+            self.show(received, expected, wall)
         if self.enabled and self.tty:
             print(file=sys.stderr)
