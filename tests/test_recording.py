@@ -158,7 +158,12 @@ def test_recorder_stopped_or_killed_mid_run(tmp_path):
     term = start_recorder(tmp_path, 'term', *topics)
     kill = start_recorder(tmp_path, 'kill', *topics, '--set', 'chunk_size=16384',
                           '--set', 'flush_period=0.2')
-    time.sleep(2.0)
+    # both recording (their files open) before the run: a fixed 2 s was short on a slow hour
+    deadline = time.monotonic() + 60
+    while not all((tmp_path / f'{n}.mcap').exists() for n in ('term', 'kill')):
+        assert time.monotonic() < deadline and term.poll() is None and kill.poll() is None, \
+            (tmp_path / 'kill.log').read_text() + (tmp_path / 'term.log').read_text()
+        time.sleep(0.05)
     run = chassis_lab_process('run', BUMP, *SETS, '--set', 'duration=6', '--set', 'realtime_rate=250',
                               '--mode', 'realtime', '--controller', 'lqr', '--no-record', '--quiet',
                               '--domain-id', os.environ['ROS_DOMAIN_ID'], '--out', tmp_path / 'run',
