@@ -116,12 +116,15 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         # command_timeout, which it reports): the run goes on and says so. In lockstep the plant
         # would wait for the dead node's answers: the run ends at once, with the node's log.
         realtime = plant_values['mode'] == 'realtime'
-        first_state = None                   # when the run proper began: its first state
+        # the run proper: from its first state to its last (not the plant's exit after it)
+        first_state = last_state = None
         while plant.poll() is None:
             executor.spin_once(timeout_sec=0.05)
             now = time.monotonic()
             if first_state is None and observer.received:
                 first_state = now
+            if last_state is None and observer.received >= published:
+                last_state = now
             if now >= next_check:            # bookkeeping twice a second, not per message
                 next_check = now + 0.5
                 if first_state is not None:
@@ -136,7 +139,9 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         while observer.received < published and time.monotonic() < drain_until:
             executor.spin_once(timeout_sec=0.05)
         end = time.monotonic()
-        ticker.done(observer.received, published, end - (first_state or end))
+        if last_state is None and observer.received >= published:
+            last_state = end
+        ticker.done(observer.received, published, (last_state or end) - (first_state or end))
         wall, startup = end - started, (first_state or end) - started
         if plant.returncode != 0:
             raise RunError(f'plant_node exited with code {plant.returncode}:\n'
@@ -162,14 +167,15 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
 
     metrics = run_metrics(scenario.plant, scenario.vehicle, snapshots)
     info = {'run_dir': str(out), 'domain_id': domain, 'wall_s': wall, 'startup_s': startup,
-            'real_time_factor': scenario.plant['duration'] / max(wall - startup, 1e-9),
+            'real_time_factor': scenario.plant['duration']
+                                / max((last_state or end) - (first_state or end), 1e-9),
             'cpu_s': cpu, 'rt_priority': rt_priority,
             'processes': {PLANT_NODE if g is plant_group else '+'.join(g): g for g in groups},
             'exited_during_run': exited}
     if stats and stats_path.exists():
         info['plant'] = json.loads(stats_path.read_text())
     if record:
-        info['recording'] = _report_recording(recording, label, len(snapshots))
+        info['recording'] = _report_recording(recording, label, len(snapshots), progress)
     (out / 'metrics.json').write_text(json.dumps({'metrics': metrics, 'run': info}, indent=1))
     return snapshots, metrics, info
 
@@ -256,11 +262,14 @@ def graph_parameters(scenario, controllers, mode=None, recording=None, stats_fil
     return sections
 
 
-def _report_recording(path, label, states):
-    """Read the recording back, write its report; what it holds and what the recorder lost."""
+def _report_recording(path, label, states, progress):
+    """Read the recording back, write its report; what it holds and what the recorder lost.
+    ``progress``: say so first (a long run's read-back and plots take a while)."""
     from ..bag.reader import RecordingError
     from ..bag.recorder import recorded_counts
     from .analysis import load_run, write_report
+    if progress:
+        print(f'  reading {path} back for the report ...', file=sys.stderr, flush=True)
     try:
         run = load_run(path, label=label)
     except RecordingError as e:
