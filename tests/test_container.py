@@ -36,7 +36,9 @@ def test_a_container_of_three_controllers_answers_and_stops_on_a_signal(tmp_path
         assert spin_until(ex, lambda: all(s.get_publisher_count() for s in subs)
                           and state_pub.get_subscription_count() >= 3, 60), \
             procs.log_tail('controllers')
-        assert set(CONTROLLERS) <= set(node.get_node_names())
+        # node names travel apart from the endpoints (ros_discovery_info): they can come later
+        assert spin_until(ex, lambda: set(CONTROLLERS) <= set(node.get_node_names()), 20), \
+            node.get_node_names()
         # one state of the full car at rest, typed as any other publisher would send it
         scenario = Scenario(SCENARIOS / 'full_graph_iso3888_rough_outage.yaml', [])
         plant = build_plant(scenario.plant, scenario.vehicle)
