@@ -168,10 +168,12 @@ def test_realtime_run_outlives_a_killed_controller_and_reports_passive_actuators
     lqr = node('suspension_lqr_node')
     assert len(lqr) == 1
     os.kill(lqr[0], signal.SIGKILL)
-    _, err = proc.communicate(timeout=60)
+    printed, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
     assert 'suspension_lqr_node exited with code -9' in err
     info = json.loads((out / 'metrics.json').read_text())['run']
+    # the plant's timing, printed from the stats it wrote
+    assert f"lqr: real time: achieved {info['plant']['rate_hz']:.1f} of 1000 Hz" in printed
     assert info['exited_during_run'] == {'suspension_lqr_node': -9}
     run = load_run(out / 'recording.mcap')
     final = run.statuses['plant_node']

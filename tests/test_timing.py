@@ -1,7 +1,7 @@
 """Simulation-time schedules of the nodes' periodic messages."""
 import pytest
 
-from chassis_lab.core.timing import SimTimeSchedule, latency_summary
+from chassis_lab.core.timing import SimTimeSchedule, latency_summary, period_stats, timing_text
 
 
 def fired(schedule, stamps):
@@ -32,3 +32,13 @@ def test_latency_summary_in_microseconds():
     assert out['latency_max_us'] == pytest.approx(5000.0)
     assert out['latency_p99_us'] == pytest.approx(200.0 + 0.04 * 4800.0)   # rank 0.99 · 96 = 95.04
     assert latency_summary([]) == {}
+
+
+def test_timing_text_of_ticks_with_one_missed_period():
+    """Ticks at 0, 1, 2 and 4 ms of a 1 kHz loop: 3 intervals in 4 ms (750 Hz), jitter 0, 0 and
+    1 ms (p50 0, p99 by linear interpolation 0.98 ms), one missed period; answers 0.5 ms late."""
+    stats = {**period_stats([0.0, 0.001, 0.002, 0.004], 0.001), **latency_summary([0.0005] * 3)}
+    assert timing_text(stats) == ('real time: achieved 750.0 of 1000 Hz, jitter p50 0 us p99 '
+                                  '980 us max 1000 us, missed 1 periods; state -> command '
+                                  'latency p50 500 us p99 500 us')
+    assert timing_text(period_stats([0.0], 0.001)) == 'real time: 1 ticks, too few for a rate'

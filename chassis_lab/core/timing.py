@@ -30,6 +30,19 @@ def latency_summary(seconds):
     return {'answered': len(seconds), **_spread_us(seconds, 'latency')}
 
 
+def timing_text(stats):
+    """One line of a real-time run's :func:`period_stats` and :func:`latency_summary`."""
+    if 'rate_hz' not in stats:
+        return f"real time: {stats.get('ticks', 0)} ticks, too few for a rate"
+    text = (f"real time: achieved {stats['rate_hz']:.1f} of {stats['target_hz']:g} Hz, jitter "
+            f"p50 {stats['jitter_p50_us']:.0f} us p99 {stats['jitter_p99_us']:.0f} us max "
+            f"{stats['jitter_max_us']:.0f} us, missed {stats['missed_periods']} periods")
+    if 'latency_p99_us' in stats:
+        text += (f"; state -> command latency p50 {stats['latency_p50_us']:.0f} us p99 "
+                 f"{stats['latency_p99_us']:.0f} us")
+    return text
+
+
 def _spread_us(seconds, name):
     """{NAME_p50_us, NAME_p99_us, NAME_max_us} of durations given in s."""
     x = np.asarray(seconds, dtype=float)

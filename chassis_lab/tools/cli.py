@@ -15,6 +15,7 @@ from ..core.params import ParameterError, comma_list, describe
 from ..core.reference import BETA_MAX_2DOF
 from ..core.scenario import PLANT_PARAMS
 from ..core.statefbk import DesignError
+from ..core.timing import timing_text
 from . import cli_args as checks
 from .fault_table import FAULT_KINDS
 from .report import metric_descriptions, metrics_table, run_notes
@@ -368,7 +369,8 @@ def cmd_run(args):
         snapshots, metrics, info = run_graph(scenario, controllers, mode=args.mode,
                                              domain_id=args.domain_id, out_dir=out,
                                              progress=not args.quiet, record=args.record,
-                                             compose=compose, rt_priority=args.rt_priority)
+                                             compose=compose, rt_priority=args.rt_priority,
+                                             stats=True)
         results[name], runs[name] = (snapshots, metrics), info
     extra = {'runs': runs}
     if args.compare and args.record:
@@ -383,6 +385,8 @@ def cmd_run(args):
                      if args.record else f"run folder {info['run_dir']}")
             print(f"{name}: {where}  ({info['wall_s']:.1f} s wall, {info['startup_s']:.1f} s of "
                   f"it start-up; the run {info['real_time_factor']:.2f}x real time)")
+            if info.get('plant', {}).get('mode') == 'realtime':
+                print(f"{name}: {timing_text(info['plant'])}")
         if 'report' in extra:
             print(f"comparison report: {extra['report']}")
 
