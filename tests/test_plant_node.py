@@ -142,6 +142,36 @@ def test_realtime_plant_holds_commands_and_goes_passive_on_timeout(tmp_path):
     assert {kv.key: kv.value for kv in final.values}['passive'] == 'suspension/force_cmd'
 
 
+def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
+    """A controller that answers state k only once state k+2 is there (10 ms late at 200 Hz):
+    the plant times every answer from its own state's publication, however many states later
+    it comes (none would be timed if only answers to the latest state counted), so the median
+    latency is over one period; missing at the end are only the answers still on their way
+    when the run ended."""
+    import json
+    stats = tmp_path / 'stats.json'
+    _, sections = plant_sections('duration=1.0', 'road.type=flat', mode='realtime',
+                                 realtime_rate=200.0, command_timeout=0.25,
+                                 stats_file=str(stats))
+    with graph_node('late_controller') as (node, ex), node_processes(tmp_path, sections) as (procs, params):
+        pub = node.create_publisher(JointState, 'suspension/force_cmd', QOS)
+        seen = []
+
+        def on_state(msg):
+            seen.append(mu.time_to_ns(msg.header.stamp))
+            if len(seen) == 1:                           # the start-up handshake's first state
+                pub.publish(mu.encode_corner_command(seen[0], [0.0] * 4))
+            elif len(seen) > 2:
+                pub.publish(mu.encode_corner_command(seen[-3], [0.0] * 4))
+        node.create_subscription(JointState, 'vehicle/state', on_state, QOS)
+        plant = procs.start('plant_node', [params])
+        assert spin_until(ex, lambda: plant.poll() is not None, 60)
+        assert plant.returncode == 0, procs.log_tail('plant_node')
+    out = json.loads(stats.read_text())
+    assert out['latency_p50_us'] > 5000.0                # more than one 5 ms period
+    assert out['answered'] >= 150 and out['unanswered'] <= 3
+
+
 def test_bad_parameter_exits_with_its_name(tmp_path):
     with node_processes(tmp_path, {'plant_node': {'speed': -1.0}}) as (procs, params):
         plant = procs.start('plant_node', [params])

@@ -1,7 +1,8 @@
 """Simulation-time schedules of the nodes' periodic messages."""
 import pytest
 
-from chassis_lab.core.timing import SimTimeSchedule, latency_summary, period_stats, timing_text
+from chassis_lab.core.timing import (AnswerTimes, SimTimeSchedule, latency_summary,
+                                     period_stats, timing_text)
 
 
 def fired(schedule, stamps):
@@ -40,5 +41,25 @@ def test_timing_text_of_ticks_with_one_missed_period():
     stats = {**period_stats([0.0, 0.001, 0.002, 0.004], 0.001), **latency_summary([0.0005] * 3)}
     assert timing_text(stats) == ('real time: achieved 750.0 of 1000 Hz, jitter p50 0 us p99 '
                                   '980 us max 1000 us, missed 1 periods; state -> command '
-                                  'latency p50 500 us p99 500 us')
+                                  'latency p50 500 us p99 500 us, 0 answers missing')
     assert timing_text(period_stats([0.0], 0.001)) == 'real time: 1 ticks, too few for a rate'
+
+
+def test_answer_times_count_late_answers_and_missing_ones():
+    """Answers to a state are timed however many states later they come; the first per topic
+    and state counts. Keeping two states per topic, topic b's answer to state 1 is given up when
+    state 4 comes (1 missing); at the end both answers to state 3 are missing (2) but not those
+    to the last state, 4."""
+    times = AnswerTimes(['a', 'b'], keep=2)
+    times.sent(1, 0.0)
+    times.sent(2, 1.0)
+    times.answered('a', 1, 0.5)
+    times.answered('a', 2, 1.2)
+    times.answered('b', 2, 1.7)
+    times.answered('a', 1, 9.0)          # again: not timed twice
+    times.sent(3, 2.0)
+    times.sent(4, 3.0)
+    times.answered('b', 1, 3.5)          # given up already
+    out = times.summary()
+    assert out['answered'] == 3 and out['unanswered'] == 3
+    assert out['latency_p50_us'] == pytest.approx(5e5) and out['latency_max_us'] == pytest.approx(7e5)

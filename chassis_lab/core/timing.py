@@ -30,6 +30,39 @@ def latency_summary(seconds):
     return {'answered': len(seconds), **_spread_us(seconds, 'latency')}
 
 
+class AnswerTimes:
+    """State-to-answer latency on each of ``topics``: from publishing a state to the first
+    answer stamped with it, however many states later that comes. An answer not here within
+    ``keep`` states counts as missing, as does one to an earlier state missing at the end (the
+    last state's answers may still be on their way)."""
+
+    def __init__(self, topics, keep=1000):
+        self.keep = keep
+        self.pending = {t: {} for t in topics}   # topic -> {stamp ns: s published}
+        self.latencies = []
+        self.lost = 0
+        self.last = None
+
+    def sent(self, stamp_ns, now):
+        self.last = stamp_ns
+        for waiting in self.pending.values():
+            waiting.setdefault(stamp_ns, now)
+            if len(waiting) > self.keep:
+                del waiting[next(iter(waiting))]     # the oldest: dicts keep insertion order
+                self.lost += 1
+
+    def answered(self, topic, stamp_ns, now):
+        published = self.pending[topic].pop(stamp_ns, None)
+        if published is not None:
+            self.latencies.append(now - published)
+
+    def summary(self):
+        """:func:`latency_summary` of the latencies, and ``unanswered``: answers missing (one
+        per topic and state)."""
+        late = sum(1 for waiting in self.pending.values() for k in waiting if k != self.last)
+        return {**latency_summary(self.latencies), 'unanswered': self.lost + late}
+
+
 def timing_text(stats):
     """One line of a real-time run's :func:`period_stats` and :func:`latency_summary`."""
     if 'rate_hz' not in stats:
@@ -39,7 +72,7 @@ def timing_text(stats):
             f"{stats['jitter_max_us']:.0f} us, missed {stats['missed_periods']} periods")
     if 'latency_p99_us' in stats:
         text += (f"; state -> command latency p50 {stats['latency_p50_us']:.0f} us p99 "
-                 f"{stats['latency_p99_us']:.0f} us")
+                 f"{stats['latency_p99_us']:.0f} us, {stats.get('unanswered', 0)} answers missing")
     return text
 
 

@@ -20,7 +20,7 @@ from ..core.controllers import COMMAND_KINDS
 from ..core.plant import DivergenceError
 from ..core.lockstep import LockstepGate
 from ..core.scenario import PLANT_NODE, PLANT_PARAMS, build_plant, required_commands, substeps
-from ..core.timing import SimTimeSchedule, latency_summary, period_stats
+from ..core.timing import AnswerTimes, SimTimeSchedule, period_stats
 from .ros_params import declare_and_validate
 from .runtime import LeanNode, NodeEntry, run_nodes
 
@@ -51,7 +51,7 @@ class PlantNode(LeanNode):
         self.resends = 0       # of the state now waiting for its answers
         self.counts = {'dropped': 0, 'stale': 0, 'resent': 0, 'timeouts': 0}
         self.passive_topics = []     #: command topics timed out at the last real-time tick
-        self.latencies = []          #: real time: s from publishing a state to its answer arriving
+        self.answer_times = AnswerTimes(self.topics)   #: real time, from the first tick on
         self.tick_times = []
 
         self.clock_pub = self.create_publisher(Clock, 'clock', 10)
@@ -162,6 +162,8 @@ class PlantNode(LeanNode):
         self.state_msg = self.codec.encode(snap, cdr=True)
         self.state_pub.publish(self.state_msg)
         self.published_at = time.monotonic()
+        if self.realtime and self.plant.k:     # not the first state: a start-up handshake's
+            self.answer_times.sent(snap.stamp_ns, self.published_at)
         self.resends = 0
         self.gate.expect(snap.stamp_ns)
         if self.display_schedule.due(snap.stamp_ns):
@@ -203,8 +205,7 @@ class PlantNode(LeanNode):
         if self.realtime:
             if self.held[topic][0] is None or stamp_ns >= self.held[topic][0]:
                 self.held[topic] = (stamp_ns, u)
-            if stamp_ns == self.plant.k * self.plant.dt_ns:   # the answer to the latest state
-                self.latencies.append(time.monotonic() - self.published_at)
+            self.answer_times.answered(topic, stamp_ns, time.monotonic())
             return
         self.offer(topic, stamp_ns, u)
 
@@ -291,7 +292,7 @@ class PlantNode(LeanNode):
                    ack_wait_s=getattr(self, 'ack_wait_s', None))
         if self.realtime:
             out.update(period_stats(self.tick_times, 1.0 / self.values['realtime_rate']))
-            out.update(latency_summary(self.latencies))
+            out.update(self.answer_times.summary())
         return out
 
     def finish(self, code=0, level=mu.LEVEL_OK, message='finished'):

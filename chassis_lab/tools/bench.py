@@ -139,7 +139,7 @@ def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=No
         result['recording'] = recording
     for key in ('rate_hz', 'target_hz', 'jitter_p50_us', 'jitter_p99_us', 'jitter_max_us',
                 'missed_periods', 'timeouts', 'latency_p50_us', 'latency_p99_us',
-                'latency_max_us', 'answered'):
+                'latency_max_us', 'answered', 'unanswered'):
         if key in plant:
             result[key] = plant[key]
     return result
@@ -362,8 +362,8 @@ def _print_1khz_targets(r, duration):
           f"({100 * missed:.2f} %): {'met' if met else 'NOT met'}")
     print(f"                     state -> command latency (at the plant: publishing a "
           f"state to its command arriving) p50 {r.get('latency_p50_us', 0):.0f} us p99 "
-          f"{r.get('latency_p99_us', 0):.0f} us max {r.get('latency_max_us', 0):.0f} us; "
-          f"target p99 <= 1500 us: "
+          f"{r.get('latency_p99_us', 0):.0f} us max {r.get('latency_max_us', 0):.0f} us, "
+          f"{r.get('unanswered', 0)} answers missing; target p99 <= 1500 us: "
           f"{'met' if r.get('latency_p99_us', 1e9) <= 1500.0 else 'NOT met'}")
 
 
