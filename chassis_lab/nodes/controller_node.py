@@ -38,14 +38,13 @@ class ControllerNode(LeanNode):
 
     def on_state(self, msg):
         snap = decoded(self, mu.decode_state, msg, 'vehicle/state')
-        if snap is not None:
+        # a re-sent state gets the last commands again: a law may keep history, which must see
+        # each state once
+        if snap is not None and not self.answers.resent(snap.stamp_ns):
             self.answer(snap)
 
     def answer(self, snap, **inputs):
-        """Publish the law's command for a state (for a re-sent state the last commands again: a
-        law may keep history, which must see each state once)."""
-        if self.answers.resent(snap.stamp_ns):
-            return
+        """Publish the law's command for a state not answered before."""
         self.answers.publish(snap.stamp_ns, mu.encode_corner_command(
             snap.stamp_ns, self.law.command(snap, **inputs), cdr=True))
         self.after_command(snap)
