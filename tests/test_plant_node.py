@@ -145,9 +145,9 @@ def test_realtime_plant_holds_commands_and_goes_passive_on_timeout(tmp_path):
 def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
     """A controller that answers state k only once state k+2 is there (10 ms late at 200 Hz):
     the plant times every answer from its own state's publication, however many states later
-    it comes (none would be timed if only answers to the latest state counted), so the median
-    latency is over one period; missing at the end are only the answers still on their way
-    when the run ended."""
+    it comes (next to none would be timed if only answers to the latest state counted), so the
+    median latency is over one period; missing at the end are only the answers still on their
+    way when the run ended."""
     import json
     stats = tmp_path / 'stats.json'
     _, sections = plant_sections('duration=1.0', 'road.type=flat', mode='realtime',

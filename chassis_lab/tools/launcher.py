@@ -141,7 +141,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         end = time.monotonic()
         if last_state is None and observer.received >= published:
             last_state = end
-        ticker.done(observer.received, published, (last_state or end) - (first_state or end))
+        run_s = (last_state or end) - (first_state or end)
+        ticker.done(observer.received, published, run_s)
         wall, startup = end - started, (first_state or end) - started
         if plant.returncode != 0:
             raise RunError(f'plant_node exited with code {plant.returncode}:\n'
@@ -167,8 +168,7 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
 
     metrics = run_metrics(scenario.plant, scenario.vehicle, snapshots)
     info = {'run_dir': str(out), 'domain_id': domain, 'wall_s': wall, 'startup_s': startup,
-            'real_time_factor': scenario.plant['duration']
-                                / max((last_state or end) - (first_state or end), 1e-9),
+            'real_time_factor': scenario.plant['duration'] / max(run_s, 1e-9),
             'cpu_s': cpu, 'rt_priority': rt_priority,
             'processes': {PLANT_NODE if g is plant_group else '+'.join(g): g for g in groups},
             'exited_during_run': exited}
