@@ -147,12 +147,16 @@ def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
     the plant times every answer from its own state's publication, however many states later
     it comes (next to none would be timed if only answers to the latest state counted), so the
     median latency is over one period; missing at the end are only the answers still on their
-    way when the run ended."""
+    way when the run ended. The recording of the run (recorder_node as a process) times them
+    too: an answer's receipt minus its state's is two periods, as the controller made it, and
+    only the answer to the state before the last is missing."""
     import json
-    stats = tmp_path / 'stats.json'
+    from chassis_lab.tools.analysis import load_run
+    stats, recording = tmp_path / 'stats.json', tmp_path / 'run.mcap'
     _, sections = plant_sections('duration=1.0', 'road.type=flat', mode='realtime',
                                  realtime_rate=200.0, command_timeout=0.25,
-                                 stats_file=str(stats))
+                                 stats_file=str(stats), recorders='recorder_node')
+    sections['recorder_node'] = {'output': str(recording), 'log_time': 'receipt'}
     with graph_node('late_controller') as (node, ex), node_processes(tmp_path, sections) as (procs, params):
         pub = node.create_publisher(JointState, 'suspension/force_cmd', QOS)
         seen = []
@@ -164,12 +168,19 @@ def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
             elif len(seen) > 2:
                 pub.publish(mu.encode_corner_command(seen[-3], [0.0] * 4))
         node.create_subscription(JointState, 'vehicle/state', on_state, QOS)
+        procs.start('recorder_node', [params])
         plant = procs.start('plant_node', [params])
         assert spin_until(ex, lambda: plant.poll() is not None, 60)
         assert plant.returncode == 0, procs.log_tail('plant_node')
     out = json.loads(stats.read_text())
     assert out['latency_p50_us'] > 5000.0                # more than one 5 ms period
     assert out['answered'] >= 150 and out['unanswered'] <= 3
+    recorded = load_run(recording).answer_latency
+    assert set(recorded) == {'/suspension/force_cmd', 'all'}
+    answers = recorded['/suspension/force_cmd']
+    assert answers['answered'] >= 150 and answers['unanswered'] == 1
+    # two 5 ms periods and the way back, not one or three: 10 ms plus less than one period
+    assert 9500.0 < answers['latency_p50_us'] < 15000.0
 
 
 def test_bad_parameter_exits_with_its_name(tmp_path):

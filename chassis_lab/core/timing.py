@@ -33,8 +33,9 @@ def latency_summary(seconds):
 class AnswerTimes:
     """State-to-answer latency on each of ``topics``: from publishing a state to the first
     answer stamped with it, however many states later that comes. An answer not here within
-    ``keep`` states counts as missing, as does one to an earlier state missing at the end (the
-    last state's answers may still be on their way)."""
+    ``keep`` states counts as missing, as does one missing at the end to a state before the
+    last one and published more than ``grace`` (s) before the end (answers to the states after
+    that may still be on their way)."""
 
     def __init__(self, topics, keep=1000):
         self.keep = keep
@@ -56,11 +57,41 @@ class AnswerTimes:
         if published is not None:
             self.latencies.append(now - published)
 
-    def summary(self):
+    def summary(self, end=None, grace=0.0):
         """:func:`latency_summary` of the latencies, and ``unanswered``: answers missing (one
-        per topic and state)."""
-        late = sum(1 for waiting in self.pending.values() for k in waiting if k != self.last)
+        per topic and state) at ``end`` (the clock of :meth:`sent`; None: no answer counts as
+        on its way but the last state's)."""
+        late = sum(1 for waiting in self.pending.values() for k, published in waiting.items()
+                   if k != self.last and (end is None or published < end - grace))
         return {**latency_summary(self.latencies), 'unanswered': self.lost + late}
+
+
+def recorded_latency(states, answers):
+    """State-to-answer latency as a recording shows it: an answer's receipt minus the receipt of
+    the state it answers (same stamp), both on the recorder's clock.
+
+    ``states``: (stamp, receipt) pairs of the states; ``answers``: {topic: (stamp, receipt)
+    pairs}; times in ns. The first receipt of a stamp counts. Per topic and for all topics
+    together (key ``'all'``): :func:`latency_summary` and ``unanswered``, the states but the
+    last with no answer on the topic. Answers to a state not recorded are not timed.
+    """
+    sent = {}
+    for stamp, receipt in states:
+        sent.setdefault(stamp, receipt)
+    last = max(sent) if sent else None
+    out, every, missing = {}, [], 0
+    for topic, pairs in answers.items():
+        first = {}
+        for stamp, receipt in pairs:
+            if stamp in sent:
+                first.setdefault(stamp, receipt)
+        seconds = [(receipt - sent[stamp]) * 1e-9 for stamp, receipt in first.items()]
+        lacking = sum(1 for stamp in sent if stamp != last and stamp not in first)
+        out[topic] = {**latency_summary(seconds), 'unanswered': lacking}
+        every += seconds
+        missing += lacking
+    out['all'] = {**latency_summary(every), 'unanswered': missing}
+    return out
 
 
 def timing_text(stats):
@@ -71,9 +102,17 @@ def timing_text(stats):
             f"p50 {stats['jitter_p50_us']:.0f} us p99 {stats['jitter_p99_us']:.0f} us max "
             f"{stats['jitter_max_us']:.0f} us, missed {stats['missed_periods']} periods")
     if 'latency_p99_us' in stats:
-        text += (f"; state -> command latency p50 {stats['latency_p50_us']:.0f} us p99 "
-                 f"{stats['latency_p99_us']:.0f} us, {stats.get('unanswered', 0)} answers missing")
+        text += '; ' + latency_text(stats)
     return text
+
+
+def latency_text(stats, what='state -> command latency'):
+    """``what`` and the p50, p99 and answers missing of a :func:`latency_summary` (with
+    ``unanswered``), on one line."""
+    if 'latency_p99_us' not in stats:
+        return f"{what}: no answer timed, {stats.get('unanswered', 0)} answers missing"
+    return (f"{what} p50 {stats['latency_p50_us']:.0f} us p99 {stats['latency_p99_us']:.0f} us, "
+            f"{stats.get('unanswered', 0)} answers missing")
 
 
 def _spread_us(seconds, name):

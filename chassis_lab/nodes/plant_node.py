@@ -292,7 +292,8 @@ class PlantNode(LeanNode):
                    ack_wait_s=getattr(self, 'ack_wait_s', None))
         if self.realtime:
             out.update(period_stats(self.tick_times, 1.0 / self.values['realtime_rate']))
-            out.update(self.answer_times.summary())
+            # an answer within command_timeout of the end may still be on its way
+            out.update(self.answer_times.summary(time.monotonic(), self.values['command_timeout']))
         return out
 
     def finish(self, code=0, level=mu.LEVEL_OK, message='finished'):

@@ -14,14 +14,19 @@ import numpy as np
 from .. import msgs_util as mu
 from ..bag.reader import RecordingError, open_recording
 from ..bag.recorder import recorded_counts
+from ..bag.writer import cdr_stamp_ns
+from ..core import controllers
 from ..core.scenario import recorded_values, run_metrics
+from ..core.timing import latency_text, recorded_latency
 from .report import metrics_table
 
 STATE_TOPIC = '/vehicle/state'
 DESCRIPTION_TOPIC = '/vehicle/description'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 YAW_REPORT_TOPIC = '/dyc/yaw_moment'
-FAULTS_TOPIC = '/fdd/faults'
+FAULTS_TOPIC = '/' + controllers.FAULTS_TOPIC
+#: The topics that answer every state, one message per state (commands, verdicts).
+ANSWER_TOPICS = ('/' + controllers.SUSPENSION_TOPIC, '/' + controllers.TORQUE_TOPIC, FAULTS_TOPIC)
 LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 
 
@@ -91,6 +96,18 @@ class RecordedRun:
         if FAULTS_TOPIC not in self.recording.topics:
             return []
         return [mu.decode_faults(msg) for _, msg in self.recording.decoded(FAULTS_TOPIC)]
+
+    @cached_property
+    def answer_latency(self):
+        """Real time: ``core.timing.recorded_latency`` of the answers recorded (commands and
+        verdicts, on each of :data:`ANSWER_TOPICS` recorded) from the recorder's receipt times;
+        None in lockstep, whose log times are simulation time."""
+        if recorded_values(self.plant)['mode'] != 'realtime':
+            return None
+        stamped = lambda topic: [(cdr_stamp_ns(m.data), m.log_ns) for m in self.recording.of(topic)]
+        return recorded_latency(stamped(STATE_TOPIC),
+                                {t: stamped(t) for t in ANSWER_TOPICS
+                                 if t in self.recording.topics and self.recording.topics[t].count})
 
     @cached_property
     def context(self):
@@ -173,6 +190,11 @@ def recording_summary(run):
                  else 'the recorder lost them: a machine too busy for it')
         lines.append(f'- **{missing} states missing** ({cause}); gaps after '
                      f'{where or "the last state"}')
+    if run.answer_latency is not None:
+        lines.append('- state -> answer latency at the recorder (an answer\'s receipt minus its '
+                     'state\'s): ' + '; '.join(
+                         latency_text(stats, f'`{topic}`' if topic != 'all' else 'all answers')
+                         for topic, stats in run.answer_latency.items()))
     for name, status in sorted(run.statuses.items()):
         if name == 'recorder_node':
             continue

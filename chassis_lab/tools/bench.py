@@ -127,7 +127,8 @@ def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=No
                          'analysis_messages_per_s': messages / read_s,
                          'heave_acc_rms': metrics['heave_acc_rms'],
                          'missing_states': info['recording']['missing_states'],
-                         'dropped': info['recording']['dropped']}
+                         'dropped': info['recording']['dropped'],
+                         'latency': (info['recording']['latency'] or {}).get('all')}
     plant = info.get('plant', {})
     loop_wall = max(plant.get('wall_s', 1e-9), 1e-9)   # the plant's own loop, without start-up
     result = {'sim_s': duration, 'loop_wall_s': loop_wall, 'real_time_factor': duration / loop_wall,
@@ -360,11 +361,17 @@ def _print_1khz_targets(r, duration):
     met = r.get('jitter_p99_us', 1e9) <= 300.0 and missed < 1e-3
     print(f"                     target p99 <= 300 us and < 0.1 % missed "
           f"({100 * missed:.2f} %): {'met' if met else 'NOT met'}")
-    print(f"                     state -> command latency (at the plant: publishing a "
-          f"state to its command arriving) p50 {r.get('latency_p50_us', 0):.0f} us p99 "
-          f"{r.get('latency_p99_us', 0):.0f} us max {r.get('latency_max_us', 0):.0f} us, "
-          f"{r.get('unanswered', 0)} answers missing; target p99 <= 1500 us: "
-          f"{'met' if r.get('latency_p99_us', 1e9) <= 1500.0 else 'NOT met'}")
+    print("                     " + latency_text(
+        r, 'state -> command latency at the plant (publishing a state to its loop taking the '
+        'command)'))
+    recorded = (r.get('recording') or {}).get('latency')
+    if recorded is not None:    # the target's own measure
+        print("                     " + latency_text(
+            recorded, "state -> answer latency from the recording (an answer's receipt minus "
+            "its state's)"))
+    judged = recorded if recorded is not None else r
+    print(f"                     target latency p99 <= 1500 us, no answer missing: "
+          f"{'met' if judged.get('latency_p99_us', 1e9) <= 1500.0 and not judged.get('unanswered') else 'NOT met'}")
 
 
 if __name__ == '__main__' and sys.argv[1:] == ['echo']:

@@ -15,7 +15,7 @@ from ..core.params import ParameterError, comma_list, describe
 from ..core.reference import BETA_MAX_2DOF
 from ..core.scenario import PLANT_PARAMS
 from ..core.statefbk import DesignError
-from ..core.timing import timing_text
+from ..core.timing import latency_text, timing_text
 from . import cli_args as checks
 from .fault_table import FAULT_KINDS
 from .report import metric_descriptions, metrics_table, run_notes
@@ -387,6 +387,11 @@ def cmd_run(args):
                   f"it start-up; the run {info['real_time_factor']:.2f}x real time)")
             if info.get('plant', {}).get('mode') == 'realtime':
                 print(f"{name}: {timing_text(info['plant'])}")
+            latency = (info.get('recording') or {}).get('latency')
+            if latency:
+                print(f"{name}: the recording: " + latency_text(
+                    latency['all'], "state -> answer latency (an answer's receipt minus its "
+                    "state's, at the recorder)"))
         if 'report' in extra:
             print(f"comparison report: {extra['report']}")
 

@@ -290,7 +290,8 @@ def _report_recording(path, label, states, progress):
                          f'recorder drops: {dropped or "none"}', *run.recording.recovery]),
               file=sys.stderr)
     return {'path': str(path), 'report': str(report), 'messages': len(run.recording.messages),
-            'states': len(run.snapshots), 'missing_states': missing, 'dropped': dropped}
+            'states': len(run.snapshots), 'missing_states': missing, 'dropped': dropped,
+            'latency': run.answer_latency}
 
 
 def _spin_until(executor, procs, condition, what, timeout=15.0, fail=True, tolerate=()):
