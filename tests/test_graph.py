@@ -181,6 +181,11 @@ def test_realtime_run_outlives_a_killed_controller_and_reports_passive_actuators
     assert 'actuators passive: no command on suspension/force_cmd' in final.message
     late = [s for s in run.snapshots if s.t > 5.0]
     assert late and all(np.all(s.u == 0.0) for s in late)
+    # the recording lacks an answer to each state from the kill on: the ticks the plant went
+    # passive (older than command_timeout, 50 ms = 50 states) and the 50 states before that
+    lacking = run.answer_latency['/suspension/force_cmd']['unanswered']
+    assert 48 <= lacking - info['plant']['timeouts'] <= 52
+    assert info['recording']['latency']['all']['unanswered'] == lacking
     assert not processes_mentioning(str(out))
 
 

@@ -70,19 +70,20 @@ def test_answer_times_count_late_answers_and_missing_ones():
 
 
 def test_recorded_latency_is_answer_receipt_minus_state_receipt():
-    """States 10, 20, 30 (stamps) received at 100, 200, 300 ns and again 10 at 900 (a re-send:
-    the first receipt counts). Topic a answers 10 at 150 and 20 at 330 (50 and 130 ns), twice
-    for 20 (the first counts) and once for a state not recorded (not timed); topic b answers 30
-    only (5 ns): 10 and 20 are missing on b, 30 is the last and may be on its way on a."""
-    states = [(10, 100), (20, 200), (30, 300), (10, 900)]
-    answers = {'a': [(10, 150), (20, 330), (20, 400), (40, 410)], 'b': [(30, 305)]}
+    """States 10, 20, 30, 40 (stamps) received at 100, 200, 300, 400 ns and again 10 at 900 (a
+    re-send: the first receipt counts). Topic a answers 10 at 150 and 20 at 330 (50 and 130 ns),
+    twice for 20 (the first counts) and once for a state not recorded (not timed); topic b
+    answers 30 (5 ns) and the last state, 40 (left out, as is a's missing answer to it): 30 is
+    missing on a, 10 and 20 on b."""
+    states = [(10, 100), (20, 200), (30, 300), (40, 400), (10, 900)]
+    answers = {'a': [(10, 150), (20, 330), (20, 400), (50, 410)], 'b': [(30, 305), (40, 999)]}
     out = recorded_latency(states, answers)
-    assert out['a']['answered'] == 2 and out['a']['unanswered'] == 0
+    assert out['a']['answered'] == 2 and out['a']['unanswered'] == 1
     assert out['a']['latency_p50_us'] == pytest.approx(0.09)
     assert out['a']['latency_max_us'] == pytest.approx(0.13)
     assert out['b'] == {'answered': 1, 'latency_p50_us': pytest.approx(0.005),
                         'latency_p99_us': pytest.approx(0.005),
                         'latency_max_us': pytest.approx(0.005), 'unanswered': 2}
-    assert out['all']['answered'] == 3 and out['all']['unanswered'] == 2
+    assert out['all']['answered'] == 3 and out['all']['unanswered'] == 3
     assert out['all']['latency_max_us'] == pytest.approx(0.13)
     assert recorded_latency(states, {}) == {'all': {'unanswered': 0}}

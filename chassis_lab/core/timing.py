@@ -72,13 +72,15 @@ def recorded_latency(states, answers):
 
     ``states``: (stamp, receipt) pairs of the states; ``answers``: {topic: (stamp, receipt)
     pairs}; times in ns. The first receipt of a stamp counts. Per topic and for all topics
-    together (key ``'all'``): :func:`latency_summary` and ``unanswered``, the states but the
-    last with no answer on the topic. Answers to a state not recorded are not timed.
+    together (key ``'all'``): :func:`latency_summary` and ``unanswered``, the states with no
+    answer on the topic. The last state is left out (the run ended at it: its answers come
+    while the nodes stop, if at all), as are answers to a state not recorded.
     """
     sent = {}
     for stamp, receipt in states:
         sent.setdefault(stamp, receipt)
-    last = max(sent) if sent else None
+    if sent:
+        del sent[max(sent)]
     out, every, missing = {}, [], 0
     for topic, pairs in answers.items():
         first = {}
@@ -86,7 +88,7 @@ def recorded_latency(states, answers):
             if stamp in sent:
                 first.setdefault(stamp, receipt)
         seconds = [(receipt - sent[stamp]) * 1e-9 for stamp, receipt in first.items()]
-        lacking = sum(1 for stamp in sent if stamp != last and stamp not in first)
+        lacking = sum(1 for stamp in sent if stamp not in first)
         out[topic] = {**latency_summary(seconds), 'unanswered': lacking}
         every += seconds
         missing += lacking

@@ -53,6 +53,7 @@ class PlantNode(LeanNode):
         self.passive_topics = []     #: command topics timed out at the last real-time tick
         self.answer_times = AnswerTimes(self.topics)   #: real time, from the first tick on
         self.tick_times = []
+        self.display_waiting = None  #: real time: the snapshot whose display views await its commands
 
         self.clock_pub = self.create_publisher(Clock, 'clock', 10)
         self.state_pub = self.create_publisher(JointState, 'vehicle/state', STATE_QOS)
@@ -156,6 +157,7 @@ class PlantNode(LeanNode):
 
     def publish_step(self):
         """Publish the current instant; in lockstep, wait for its answers."""
+        self.publish_waiting_display()
         snap = self.plant.snapshot()
         # every step's messages go as CDR bytes (msgs_util): no conversion of Python messages
         self.clock_pub.publish(mu.clock_msg(snap.stamp_ns, cdr=True))
@@ -167,13 +169,26 @@ class PlantNode(LeanNode):
         self.resends = 0
         self.gate.expect(snap.stamp_ns)
         if self.display_schedule.due(snap.stamp_ns):
-            self.publish_display(snap)
+            # Real time: after the state's commands (on_command), or before the next state if
+            # they are late. Built here, the views (a few hundred µs of Python) would hold up a
+            # controller in this process, and take a core from one in another, every
+            # display_rate tick: those ticks are what set the latency's p99. In lockstep the
+            # graph works on the state meanwhile; the views go at once.
+            if self.realtime and self.topics:
+                self.display_waiting = snap
+            else:
+                self.publish_display(snap)
         if self.diag_schedule.due(snap.stamp_ns):
             self.publish_diagnostics(snap.stamp_ns, mu.LEVEL_OK, 'running')
 
     def publish_display(self, snap):
         for topic, msg in mu.display_messages(self.plant, snap).items():
             self.display_pubs[topic].publish(msg)
+
+    def publish_waiting_display(self):
+        if self.display_waiting is not None:
+            snap, self.display_waiting = self.display_waiting, None
+            self.publish_display(snap)
 
     def publish_diagnostics(self, stamp_ns, level, message):
         values = dict(self.counts, **self.plant.counters(), faults=self.values['faults'] or 'none',
@@ -206,6 +221,10 @@ class PlantNode(LeanNode):
             if self.held[topic][0] is None or stamp_ns >= self.held[topic][0]:
                 self.held[topic] = (stamp_ns, u)
             self.answer_times.answered(topic, stamp_ns, time.monotonic())
+            waiting = self.display_waiting
+            if waiting is not None and all(self.held[t][0] is not None and
+                                           self.held[t][0] >= waiting.stamp_ns for t in self.topics):
+                self.publish_waiting_display()
             return
         self.offer(topic, stamp_ns, u)
 
@@ -297,6 +316,7 @@ class PlantNode(LeanNode):
         return out
 
     def finish(self, code=0, level=mu.LEVEL_OK, message='finished'):
+        self.publish_waiting_display()
         stamp = self.plant.k * self.plant.dt_ns
         self.publish_diagnostics(stamp, level, message)
         waited, limit = time.perf_counter(), self.values['exit_ack_timeout']

@@ -101,11 +101,15 @@ class RecordedRun:
     def answer_latency(self):
         """Real time: ``core.timing.recorded_latency`` of the answers recorded (commands and
         verdicts, on each of :data:`ANSWER_TOPICS` recorded) from the recorder's receipt times;
-        None in lockstep, whose log times are simulation time."""
+        None in lockstep, whose log times are simulation time. As at the plant, the first state
+        is not timed: the plant sends it again and again until every controller has answered
+        (the start-up handshake)."""
         if recorded_values(self.plant)['mode'] != 'realtime':
             return None
         stamped = lambda topic: [(cdr_stamp_ns(m.data), m.log_ns) for m in self.recording.of(topic)]
-        return recorded_latency(stamped(STATE_TOPIC),
+        states = stamped(STATE_TOPIC)
+        first = min(stamp for stamp, _ in states)
+        return recorded_latency([(stamp, t) for stamp, t in states if stamp != first],
                                 {t: stamped(t) for t in ANSWER_TOPICS
                                  if t in self.recording.topics and self.recording.topics[t].count})
 
