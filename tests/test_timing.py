@@ -87,3 +87,18 @@ def test_recorded_latency_is_answer_receipt_minus_state_receipt():
     assert out['all']['answered'] == 3 and out['all']['unanswered'] == 3
     assert out['all']['latency_max_us'] == pytest.approx(0.13)
     assert recorded_latency(states, {}) == {'all': {'unanswered': 0}}
+
+
+def test_real_time_margins():
+    """p99 jitter <= 300 us and under 0.1 % of the periods missed (5 s at 1 kHz: at most 4; at
+    100 Hz: none), latency p99 <= 1500 us with no answer missing, from the recording where the
+    run has one."""
+    from chassis_lab.tools.bench import margins_held
+    run = {'jitter_p99_us': 300.0, 'missed_periods': 4, 'latency_p99_us': 1500.0, 'unanswered': 0}
+    assert margins_held(run, 5.0, 1000) == (True, True)
+    assert margins_held(dict(run, missed_periods=5), 5.0, 1000) == (False, True)
+    assert margins_held(dict(run, missed_periods=1), 5.0, 100) == (False, True)
+    assert margins_held(dict(run, jitter_p99_us=301.0), 5.0, 1000) == (False, True)
+    assert margins_held(dict(run, unanswered=1), 5.0, 1000) == (True, False)
+    recorded = {'latency': {'latency_p99_us': 1600.0, 'unanswered': 0}}
+    assert margins_held(dict(run, recording=recorded), 5.0, 1000) == (True, False)

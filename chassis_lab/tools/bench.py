@@ -12,6 +12,7 @@ import time
 from ..config import Scenario, config_dir
 from ..core.simulate import run
 from ..core.params import ParameterError
+from ..core.timing import latency_text
 from .graph import check_rt_priority, isolated_env, pick_domain_id
 from .offline import offline_setup
 
@@ -43,6 +44,12 @@ COMPOSED = {'ride': 'all',
 #: (p99 0.04 ms, none missed); 500 Hz missed 3 of 2 500 periods and 1 kHz reached 964 Hz with
 #: p99 1.1 ms. Under SCHED_FIFO it holds 1 kHz (measured apart)
 WHOLE_REALTIME_HZ = 200
+#: the rates tried, in turn, when the whole graph composed under SCHED_FIFO does not hold 1 kHz
+#: with its margins: the first that holds them is the highest this machine holds
+FALLBACK_HZ = (500, 250, 100)
+#: the real-time margins at 1 kHz: p99 period jitter (us), share of periods missed, state ->
+#: answer latency p99 (us) with no answer missing
+JITTER_P99_US, MISSED_SHARE, LATENCY_P99_US = 300.0, 1e-3, 1500.0
 
 
 def _target(value, target, unit='x'):
@@ -277,6 +284,8 @@ def main(args):
         results['whole_graph_realtime_1khz_rt'] = graph_run(
             args.duration, 'realtime', 1000, record=True, whole=True, domain_id=args.domain_id,
             compose=COMPOSED['whole'], rt_priority=fifo)
+        results['whole_graph_realtime_held'] = _highest_rate_held(
+            results['whole_graph_realtime_1khz_rt'], args, fifo)
     results['rt_priority'] = fifo
     lock, rt = results['lockstep_1ms'], results['rclpy_round_trip']
     results['lockstep_vs_round_trip'] = lock['steps_per_s'] / rt['round_trips_per_s']
@@ -352,15 +361,50 @@ def main(args):
               'states missing')
         _print_1khz_targets(w, args.duration)
         print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in w['cpu_percent'].items()))
+        held = results['whole_graph_realtime_held']
+        for rate, r in held['runs'].items():
+            if rate != 1000:
+                print(f"  ... the same at {rate} Hz: achieved {r.get('rate_hz', 0):.1f} Hz, jitter p99 "
+                      f"{r.get('jitter_p99_us', 0):.0f} us, missed {r.get('missed_periods', 0)} periods")
+                _print_1khz_targets(r, args.duration, rate)
+        print('  highest rate the whole graph holds with the 1 kHz margins: ' +
+              (f"{held['rate_hz']} Hz" if held['rate_hz'] else
+               f"none of 1000, {', '.join(map(str, FALLBACK_HZ))} Hz"))
 
 
-def _print_1khz_targets(r, duration):
+def _highest_rate_held(first, args, fifo):
+    """The whole graph composed under SCHED_FIFO at 1 kHz (``first``) and, if that does not
+    hold the margins, at each of FALLBACK_HZ in turn until one does: {'rate_hz': the highest
+    held or None, 'runs': {rate: run}}."""
+    runs = {1000: first}
+    for rate in (1000, *FALLBACK_HZ):
+        if rate not in runs:
+            _say(f'... not held; the same at {rate} Hz ...')
+            runs[rate] = graph_run(args.duration, 'realtime', rate, record=True, whole=True,
+                                   domain_id=args.domain_id, compose=COMPOSED['whole'],
+                                   rt_priority=fifo)
+        if all(margins_held(runs[rate], args.duration, rate)):
+            return {'rate_hz': rate, 'runs': runs}
+    return {'rate_hz': None, 'runs': runs}
+
+
+def margins_held(r, duration, rate):
+    """(timing, latency): whether a real-time run at ``rate`` Hz held p99 jitter <= 0.3 ms and
+    < 0.1 % missed periods, and state -> answer latency p99 <= 1.5 ms with no answer missing
+    (from its recording where it has one, else as the plant timed it)."""
+    timing = (r.get('jitter_p99_us', 1e9) <= JITTER_P99_US
+              and r.get('missed_periods', 0) < MISSED_SHARE * duration * rate)
+    latency = (r.get('recording') or {}).get('latency') or r
+    return timing, latency.get('latency_p99_us', 1e9) <= LATENCY_P99_US and not latency.get('unanswered')
+
+
+def _print_1khz_targets(r, duration, rate=1000):
     """The 1 kHz targets beside a real-time run: p99 jitter <= 0.3 ms, < 0.1 % missed periods,
     state -> command latency p99 <= 1.5 ms."""
-    missed = r.get('missed_periods', 0) / max(duration * 1000, 1.0)
-    met = r.get('jitter_p99_us', 1e9) <= 300.0 and missed < 1e-3
+    missed = r.get('missed_periods', 0) / max(duration * rate, 1.0)
+    timing, latency = margins_held(r, duration, rate)
     print(f"                     target p99 <= 300 us and < 0.1 % missed "
-          f"({100 * missed:.2f} %): {'met' if met else 'NOT met'}")
+          f"({100 * missed:.2f} %): {'met' if timing else 'NOT met'}")
     print("                     " + latency_text(
         r, 'state -> command latency at the plant (publishing a state to its loop taking the '
         'command)'))
@@ -369,9 +413,8 @@ def _print_1khz_targets(r, duration):
         print("                     " + latency_text(
             recorded, "state -> answer latency from the recording (an answer's receipt minus "
             "its state's)"))
-    judged = recorded if recorded is not None else r
     print(f"                     target latency p99 <= 1500 us, no answer missing: "
-          f"{'met' if judged.get('latency_p99_us', 1e9) <= 1500.0 and not judged.get('unanswered') else 'NOT met'}")
+          f"{'met' if latency else 'NOT met'}")
 
 
 if __name__ == '__main__' and sys.argv[1:] == ['echo']:
