@@ -2,6 +2,7 @@
 import math
 
 import numpy as np
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from hypothesis import HealthCheck, Phase, given, settings, strategies as st
 from nav_msgs.msg import Odometry
@@ -148,13 +149,15 @@ def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
     it comes (next to none would be timed if only answers to the latest state counted), so the
     median latency is over one period; missing at the end are only the answers still on their
     way when the run ended. The recording of the run (recorder_node as a process) times them
-    too: an answer's receipt minus its state's is two periods, as the controller made it, and
-    only the answer to the state before the last is missing."""
+    too, an answer's receipt minus its state's: as recomputed here from the file read by
+    rosbags, and at least the two periods the controller waited (matched to the wrong state, it
+    would be about none); only the answer to the state before the last is missing."""
     import json
     from chassis_lab.tools.analysis import load_run
+    from test_bag import rosbags_messages
     stats, recording = tmp_path / 'stats.json', tmp_path / 'run.mcap'
     _, sections = plant_sections('duration=1.0', 'road.type=flat', mode='realtime',
-                                 realtime_rate=200.0, command_timeout=0.25,
+                                 realtime_rate=200.0, command_timeout=0.5,
                                  stats_file=str(stats), recorders='recorder_node')
     sections['recorder_node'] = {'output': str(recording), 'log_time': 'receipt'}
     with graph_node('late_controller') as (node, ex), node_processes(tmp_path, sections) as (procs, params):
@@ -162,25 +165,39 @@ def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
         seen = []
 
         def on_state(msg):
-            seen.append(mu.time_to_ns(msg.header.stamp))
+            seen.append(mu.header_stamp_ns(msg))
             if len(seen) == 1:                           # the start-up handshake's first state
                 pub.publish(mu.encode_corner_command(seen[0], [0.0] * 4))
             elif len(seen) > 2:
                 pub.publish(mu.encode_corner_command(seen[-3], [0.0] * 4))
-        node.create_subscription(JointState, 'vehicle/state', on_state, QOS)
+        node.create_subscription(JointState, 'vehicle/state', on_state, QOS, raw=True)
         procs.start('recorder_node', [params])
         plant = procs.start('plant_node', [params])
         assert spin_until(ex, lambda: plant.poll() is not None, 60)
         assert plant.returncode == 0, procs.log_tail('plant_node')
+        # the last answers, to the recorder, from states still waiting here
+        assert spin_until(ex, lambda: seen and seen[-1] == 1_000_000_000, 10)
+        spin_until(ex, lambda: False, 0.3)
     out = json.loads(stats.read_text())
     assert out['latency_p50_us'] > 5000.0                # more than one 5 ms period
     assert out['answered'] >= 150 and out['unanswered'] <= 3
     recorded = load_run(recording).answer_latency
     assert set(recorded) == {'/suspension/force_cmd', 'all'}
     answers = recorded['/suspension/force_cmd']
-    assert answers['answered'] >= 150 and answers['unanswered'] == 1
-    # two 5 ms periods and the way back, not one or three: 10 ms plus less than one period
-    assert 9500.0 < answers['latency_p50_us'] < 15000.0
+    messages, _ = rosbags_messages(recording)
+    first = {}
+    for topic in ('/vehicle/state', '/suspension/force_cmd'):
+        for log_ns, msg in messages[topic]:
+            first.setdefault(topic, {}).setdefault(
+                msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec, log_ns)
+    states, commands = first['/vehicle/state'], first['/suspension/force_cmd']
+    timed = sorted(states)[1:-1]                        # not the handshake's, not the last
+    lags = [(commands[k] - states[k]) * 1e-3 for k in timed if k in commands]
+    assert answers['answered'] == len(lags) >= 150
+    assert answers['unanswered'] == len(timed) - len(lags) == 1
+    assert answers['latency_p50_us'] == pytest.approx(np.percentile(lags, 50))
+    assert answers['latency_p99_us'] == pytest.approx(np.percentile(lags, 99))
+    assert answers['latency_p50_us'] > 7500.0           # two periods, give or take their jitter
 
 
 def test_bad_parameter_exits_with_its_name(tmp_path):
