@@ -91,8 +91,8 @@ def test_recorded_latency_is_answer_receipt_minus_state_receipt():
 
 def test_real_time_margins():
     """p99 jitter <= 300 us and under 0.1 % of the periods missed (5 s at 1 kHz: at most 4; at
-    100 Hz: none), latency p99 <= 1500 us with no answer missing, from the recording where the
-    run has one."""
+    100 Hz: none), latency p99 <= 1500 us with no answer missing, at the plant and in the
+    recording where the run has one."""
     from chassis_lab.tools.bench import margins_held
     run = {'jitter_p99_us': 300.0, 'missed_periods': 4, 'latency_p99_us': 1500.0, 'unanswered': 0}
     assert margins_held(run, 5.0, 1000) == (True, True)
@@ -102,3 +102,6 @@ def test_real_time_margins():
     assert margins_held(dict(run, unanswered=1), 5.0, 1000) == (True, False)
     recorded = {'latency': {'latency_p99_us': 1600.0, 'unanswered': 0}}
     assert margins_held(dict(run, recording=recorded), 5.0, 1000) == (True, False)
+    recorded = {'latency': {'latency_p99_us': 900.0, 'unanswered': 0}}
+    assert margins_held(dict(run, recording=recorded), 5.0, 1000) == (True, True)
+    assert margins_held(dict(run, recording=recorded, latency_p99_us=1600.0), 5.0, 1000) == (True, False)

@@ -390,12 +390,17 @@ def _highest_rate_held(first, args, fifo):
 
 def margins_held(r, duration, rate):
     """(timing, latency): whether a real-time run at ``rate`` Hz held p99 jitter <= 0.3 ms and
-    < 0.1 % missed periods, and state -> answer latency p99 <= 1.5 ms with no answer missing
-    (from its recording where it has one, else as the plant timed it)."""
+    < 0.1 % missed periods, and state -> answer latency p99 <= 1.5 ms with no answer missing,
+    both as the plant timed it and, where the run was recorded, as the recording has it. The
+    plant's figure includes its own loop's delay in taking an answer, so it errs high; the
+    recording's errs low when the recorder hears the state late (a recorder at a lower priority
+    than the controllers read about 0.06 ms)."""
     timing = (r.get('jitter_p99_us', 1e9) <= JITTER_P99_US
               and r.get('missed_periods', 0) < MISSED_SHARE * duration * rate)
-    latency = (r.get('recording') or {}).get('latency') or r
-    return timing, latency.get('latency_p99_us', 1e9) <= LATENCY_P99_US and not latency.get('unanswered')
+    recorded = (r.get('recording') or {}).get('latency')
+    latency = all(x.get('latency_p99_us', 1e9) <= LATENCY_P99_US and not x.get('unanswered')
+                  for x in ([r, recorded] if recorded is not None else [r]))
+    return timing, latency
 
 
 def _print_1khz_targets(r, duration, rate=1000):
