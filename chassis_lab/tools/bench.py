@@ -414,7 +414,7 @@ def _print_1khz_targets(r, duration, rate=1000):
         r, 'state -> command latency at the plant (publishing a state to its loop taking the '
         'command)'))
     recorded = (r.get('recording') or {}).get('latency')
-    if recorded is not None:    # the target's own measure
+    if recorded is not None:    # the issue's own measure; both are judged
         print("                     " + latency_text(
             recorded, "state -> answer latency from the recording (an answer's receipt minus "
             "its state's)"))
