@@ -78,7 +78,7 @@ def test_rt_priority_puts_every_thread_of_a_node_under_sched_fifo(tmp_path):
         check_rt_priority(7)
     except ParameterError as e:
         pytest.skip(f'this machine refuses real-time scheduling: {e}')
-    with node_processes(tmp_path, SECTIONS) as (_, params):
+    with graph_node('rt_watcher') as (node, ex), node_processes(tmp_path, SECTIONS) as (_, params):
         procs = NodeProcesses(tmp_path / 'rt_logs', isolated_env(os.environ['ROS_DOMAIN_ID']),
                               rt_priority=7)
         try:
@@ -86,7 +86,11 @@ def test_rt_priority_puts_every_thread_of_a_node_under_sched_fifo(tmp_path):
             normal = procs.start('fdd_node+yaw', [params], nodes=['fdd_node', 'yaw_smc_node'])
             normal_procs = NodeProcesses(tmp_path / 'logs2', procs.env)
             plain = normal_procs.start('fdd_node', [params])
-            time.sleep(3.0)            # rclpy and Fast DDS have started their threads by now
+            # every node seen in the graph (twice for fdd_node): rclpy and Fast DDS have started
+            # their threads by then (a fixed 3 s was too short for a slow machine's start-up)
+            assert spin_until(ex, lambda: sorted(n for n in node.get_node_names() if n != 'rt_watcher')
+                              == ['fdd_node', 'fdd_node', 'suspension_lqr_node', 'yaw_smc_node'], 60), \
+                node.get_node_names()
             for proc, policy, priority in ((fifo, os.SCHED_FIFO, 7), (normal, os.SCHED_FIFO, 7),
                                            (plain, os.SCHED_OTHER, 0)):
                 threads = os.listdir(f'/proc/{proc.pid}/task')
