@@ -1,6 +1,5 @@
 """Helpers for topic-level tests: a test node in its own rclpy context, and real node processes."""
 import contextlib
-import gc
 from contextlib import contextmanager
 import io
 import os
@@ -21,12 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @contextmanager
 def graph_node(name):
-    """(node, executor) in a private context, torn down afterwards. What the test process holds
-    by then is kept out of the collector's sight meanwhile, as the nodes do theirs: a full
-    collection of a long test session's objects can hold the test node up for longer than the
-    timeouts it plays against."""
-    gc.collect()
-    gc.freeze()
+    """(node, executor) in a private context, torn down afterwards."""
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node(name, context=context)
@@ -38,7 +32,6 @@ def graph_node(name):
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-        gc.unfreeze()
 
 
 def spin_until(executor, condition, timeout):

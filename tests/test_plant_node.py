@@ -147,8 +147,8 @@ def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
     """A controller that answers state k only once state k+2 is there (10 ms late at 200 Hz):
     the plant times every answer from its own state's publication, however many states later
     it comes (next to none would be timed if only answers to the latest state counted), so the
-    median latency is over one period; missing at the end are only the answers still on their
-    way when the run ended. The recording of the run (recorder_node as a process) times them
+    median latency is over one period; the answers still on their way when the run ended (to
+    the states just before the last) do not count as missing. The recording of the run (recorder_node as a process) times them
     too, an answer's receipt minus its state's: as recomputed here from the file read by
     rosbags, and at least the two periods the controller waited (matched to the wrong state, it
     would be about none); only the answer to the state before the last is missing."""
@@ -180,7 +180,7 @@ def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
         spin_until(ex, lambda: False, 0.3)
     out = json.loads(stats.read_text())
     assert out['latency_p50_us'] > 5000.0                # more than one 5 ms period
-    assert out['answered'] >= 150 and out['unanswered'] <= 3
+    assert out['answered'] >= 150 and out['unanswered'] == 0     # the last ones on their way
     recorded = load_run(recording).answer_latency
     assert set(recorded) == {'/suspension/force_cmd', 'all'}
     answers = recorded['/suspension/force_cmd']

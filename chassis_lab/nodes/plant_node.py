@@ -311,8 +311,11 @@ class PlantNode(LeanNode):
                    ack_wait_s=getattr(self, 'ack_wait_s', None))
         if self.realtime:
             out.update(period_stats(self.tick_times, 1.0 / self.values['realtime_rate']))
-            # an answer within command_timeout of the end may still be on its way
-            out.update(self.answer_times.summary(time.monotonic(), self.values['command_timeout']))
+            # an answer to a state sent within command_timeout of the last one may still be on
+            # its way: counted from that state's publication, not from now, after the wait for
+            # acknowledgements (up to exit_ack_timeout), in which no answer is taken
+            out.update(self.answer_times.summary(getattr(self, 'published_at', None),
+                                                 self.values['command_timeout']))
         return out
 
     def finish(self, code=0, level=mu.LEVEL_OK, message='finished'):
