@@ -106,12 +106,14 @@ class RecordedRun:
         (the start-up handshake)."""
         if recorded_values(self.plant)['mode'] != 'realtime':
             return None
-        stamped = lambda topic: [(cdr_stamp_ns(m.data), m.log_ns) for m in self.recording.of(topic)]
-        states = stamped(STATE_TOPIC)
+        wanted, stamped = {STATE_TOPIC, *ANSWER_TOPICS}, {}
+        for m in self.recording.messages:       # one pass: a long run holds millions
+            if m.topic in wanted:
+                stamped.setdefault(m.topic, []).append((cdr_stamp_ns(m.data), m.log_ns))
+        states = stamped.pop(STATE_TOPIC)
         first = min(stamp for stamp, _ in states)
         return recorded_latency([(stamp, t) for stamp, t in states if stamp != first],
-                                {t: stamped(t) for t in ANSWER_TOPICS
-                                 if t in self.recording.topics and self.recording.topics[t].count})
+                                {t: stamped[t] for t in ANSWER_TOPICS if t in stamped})
 
     @cached_property
     def context(self):
