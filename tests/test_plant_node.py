@@ -148,14 +148,19 @@ def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
     the plant times every answer from its own state's publication, however many states later
     it comes (next to none would be timed if only answers to the latest state counted), so the
     median latency is over one period; the answers still on their way when the run ended (to
-    the states just before the last) do not count as missing. The recording of the run (recorder_node as a process) times them
-    too, an answer's receipt minus its state's: as recomputed here from the file read by
-    rosbags, and at least the two periods the controller waited (matched to the wrong state, it
-    would be about none); only the answer to the state before the last is missing."""
+    the states just before the last) do not count as missing. The recording of the run
+    (recorder_node as a process) times them too, an answer's receipt (log time) minus its
+    state's sending (publish time, the send time on this machine's clock): as recomputed here
+    from the file read by the mcap library, and at least the two periods the controller waited
+    (matched to the wrong state, it would be about none); only the answer to the state before
+    the last is missing."""
     import json
+    import struct
+    import time
+    from mcap.reader import make_reader
     from chassis_lab.tools.analysis import load_run
-    from test_bag import rosbags_messages
     stats, recording = tmp_path / 'stats.json', tmp_path / 'run.mcap'
+    began_ns = time.time_ns()
     _, sections = plant_sections('duration=1.0', 'road.type=flat', mode='realtime',
                                  realtime_rate=200.0, command_timeout=0.5,
                                  stats_file=str(stats), recorders='recorder_node')
@@ -184,15 +189,18 @@ def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
     recorded = load_run(recording).answer_latency
     assert set(recorded) == {'/suspension/force_cmd', 'all'}
     answers = recorded['/suspension/force_cmd']
-    messages, _ = rosbags_messages(recording)
-    first = {}
-    for topic in ('/vehicle/state', '/suspension/force_cmd'):
-        for log_ns, msg in messages[topic]:
-            first.setdefault(topic, {}).setdefault(
-                msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec, log_ns)
+    first = {'/vehicle/state': {}, '/suspension/force_cmd': {}}
+    with open(recording, 'rb') as f:
+        for _, channel, m in make_reader(f).iter_messages(topics=list(first)):
+            sec, nanosec = struct.unpack_from('<iI', m.data, 4)     # the header stamp
+            state = channel.topic == '/vehicle/state'
+            first[channel.topic].setdefault(sec * 10**9 + nanosec,
+                                            m.publish_time if state else m.log_time)
     states, commands = first['/vehicle/state'], first['/suspension/force_cmd']
+    assert began_ns < min(states.values()) and max(states.values()) < time.time_ns()
     timed = sorted(states)[1:-1]                        # not the handshake's, not the last
     lags = [(commands[k] - states[k]) * 1e-3 for k in timed if k in commands]
+    assert min(lags) > 0                                 # an answer comes after its state
     assert answers['answered'] == len(lags) >= 150
     assert answers['unanswered'] == len(timed) - len(lags) == 1
     assert answers['latency_p50_us'] == pytest.approx(np.percentile(lags, 50))

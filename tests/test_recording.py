@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from chassis_lab.bag.msgdefs import message_definition
+from chassis_lab.bag.writer import cdr_stamp_ns
 from chassis_lab.config import Scenario
 from chassis_lab.tools.analysis import load_run
 from chassis_lab.tools.offline import run_offline
@@ -118,7 +119,9 @@ def test_times_are_simulation_time_in_lockstep(recorded):
         publish = [m.publish_time for _, c, m in make_reader(f).iter_messages(topics=['/vehicle/state'])]
         f.seek(0)
         file_order = [m.log_time for _, _, m in make_reader(f).iter_messages(log_time_order=False)]
-    assert publish == list(stamps)                             # publish time = header stamp
+    # publish time = the send time, on the machine's clock, as rosbag2 records it
+    assert 1.6e18 < min(publish) and max(publish) < time.time_ns()
+    assert np.all(np.diff(np.array(publish)[np.argsort(stamps, kind='stable')]) >= 0)
     assert file_order == sorted(file_order)                    # written in the order of receipt
 
 
@@ -191,7 +194,8 @@ def test_recorder_stopped_or_killed_mid_run(tmp_path):
     assert term_steps[0] < 750
     # --use-sim-time: log times from the /clock it takes but, not asked for it, does not record
     with open(tmp_path / 'term.mcap', 'rb') as f:
-        rows = [(c.topic, m.log_time, m.publish_time) for _, c, m in make_reader(f).iter_messages()]
+        rows = [(c.topic, m.log_time, cdr_stamp_ns(m.data))
+                for _, c, m in make_reader(f).iter_messages()]
     assert {topic for topic, _, _ in rows} == {'/vehicle/state', '/vehicle/description'}
     lags = np.array([stamp - log for topic, log, stamp in rows if topic == '/vehicle/state'])
     assert np.all((lags >= 0) & (lags <= 4_000_000)) and np.mean(lags == 0) > 0.5

@@ -69,9 +69,9 @@ def test_answer_times_count_late_answers_and_missing_ones():
     assert times.summary(end=3.5, grace=1.4)['unanswered'] == 3
 
 
-def test_recorded_latency_is_answer_receipt_minus_state_receipt():
-    """States 10, 20, 30, 40 (stamps) received at 100, 200, 300, 400 ns and again 10 at 900 (a
-    re-send: the first receipt counts). Topic a answers 10 at 150 and 20 at 330 (50 and 130 ns),
+def test_recorded_latency_is_answer_receipt_minus_state_sending():
+    """States 10, 20, 30, 40 (stamps) sent at 100, 200, 300, 400 ns and again 10 at 900 (a
+    re-send: the first sending counts). Topic a answers 10 at 150 and 20 at 330 (50 and 130 ns),
     twice for 20 (the first counts) and once for a state not recorded (not timed); topic b
     answers 30 (5 ns) and the last state, 40 (left out, as is a's missing answer to it): 30 is
     missing on a, 10 and 20 on b."""

@@ -57,12 +57,6 @@ def _dependencies(pkg, name, text):
     return [t for t in _field_types(pkg, name, text) if '/' in t]
 
 
-def field_types(type_name):
-    """Base type of each field of ``type_name`` in order (see :func:`_field_types`)."""
-    pkg, name = split_type(type_name)
-    return _field_types(pkg, name, msg_file(type_name).read_text())
-
-
 def message_definition(type_name):
     """The complete ``ros2msg`` definition of ``type_name`` (e.g. 'sensor_msgs/msg/JointState')."""
     pkg, name = split_type(type_name)

@@ -4,7 +4,7 @@ from dataclasses import dataclass
 from datetime import datetime
 
 from ..core.params import Param
-from .writer import BagWriter, cdr_stamp_ns, leading_stamp
+from .writer import BagWriter
 
 RECORDER_NODE = 'recorder_node'
 
@@ -58,12 +58,11 @@ def recorded_counts(metadata):
 
 
 class RecordingSession:
-    """A writer plus bookkeeping: one channel per topic, publish time from the header stamp."""
+    """A writer plus bookkeeping: one channel per topic, and per topic the counts."""
 
     def __init__(self, path, chunk_size, compression):
         self.writer = BagWriter(path, chunk_size=chunk_size, compression=compression)
         self.counts = {}      # topic → TopicCounts
-        self._stamped = {}    # channel id → stamp at the start of the CDR
         self._channel = {}    # topic → channel id
 
     @property
@@ -72,18 +71,17 @@ class RecordingSession:
 
     def add_topic(self, topic, type_name, offers, type_hash=''):
         cid = self.writer.add_topic(topic, type_name, offers, type_hash)
-        self._stamped[cid] = leading_stamp(type_name)
         self._channel[topic] = cid
         self.counts[topic] = TopicCounts()
         return cid
 
-    def take(self, topic, data, log_ns):
-        """One message as delivered, received at ``log_ns`` on the recorder's clock."""
+    def take(self, topic, data, log_ns, publish_ns=None):
+        """One message as delivered, received at ``log_ns`` on the recorder's clock and sent at
+        ``publish_ns`` by its publisher (the middleware's send time, which rosbag2 stores as the
+        publish time; ``log_ns`` when the middleware gives none)."""
         counts = self.counts[topic]
         counts.received += 1
-        cid = self._channel[topic]
-        publish_ns = cdr_stamp_ns(data) if self._stamped[cid] else log_ns
-        self.writer.write(cid, data, log_ns, publish_ns)
+        self.writer.write(self._channel[topic], data, log_ns, publish_ns or log_ns)
         counts.written += 1
 
     def lost(self, topic, n):

@@ -12,7 +12,7 @@ from pathlib import Path
 from mcap.writer import CompressionType, Writer
 import yaml
 
-from .msgdefs import field_types, message_definition, split_type
+from .msgdefs import message_definition, split_type
 from .qos import dump_profiles
 
 PROFILE = 'ros2'
@@ -20,12 +20,6 @@ LIBRARY = 'chassis_lab'
 BAG_METADATA_VERSION = 9   # Jazzy
 ROS_DISTRO = 'jazzy'
 COMPRESSION = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
-
-
-def leading_stamp(type_name):
-    """True when the type's first field is a std_msgs/Header or a builtin_interfaces/Time, so a
-    message's stamp is at bytes 4–12 of its CDR (right after the encapsulation header)."""
-    return field_types(type_name)[:1] in (['std_msgs/Header'], ['builtin_interfaces/Time'])
 
 
 def cdr_stamp_ns(data):

@@ -66,19 +66,30 @@ class AnswerTimes:
         return {**latency_summary(self.latencies), 'unanswered': self.lost + late}
 
 
-def recorded_latency(states, answers):
-    """State-to-answer latency as a recording shows it: an answer's receipt minus the receipt of
-    the state it answers (same stamp), both on the recorder's clock.
+#: What :func:`recorded_latency` measures, in words for the lines that print it.
+RECORDED_LATENCY = ("state -> answer latency from the recording (an answer's receipt at the "
+                    "recorder minus its state's sending)")
 
-    ``states``: (stamp, receipt) pairs of the states; ``answers``: {topic: (stamp, receipt)
-    pairs}; times in ns. The first receipt of a stamp counts. Per topic and for all topics
-    together (key ``'all'``): :func:`latency_summary` and ``unanswered``, the states with no
-    answer on the topic. The last state is left out (the run ended at it: its answers come
-    while the nodes stop, if at all), as are answers to a state not recorded.
+
+def recorded_latency(states, answers):
+    """State-to-answer latency as a recording shows it: an answer's receipt at the recorder
+    minus the sending of the state it answers (same stamp) by the plant.
+
+    ``states``: (stamp, send time) pairs of the states; ``answers``: {topic: (stamp, receipt)
+    pairs}; times in ns on one clock (the middleware's, on one machine). The first sending and
+    the first receipt of a stamp count. Per topic and for all topics together (key ``'all'``):
+    :func:`latency_summary` and ``unanswered``, the states with no answer on the topic. The
+    last state is left out (the run ended at it: its answers come while the nodes stop, if at
+    all), as are answers to a state not recorded.
+
+    The state's send time, not its receipt by the recorder, is the origin: a recorder reading
+    several topics may take a state after the answer to it (seen: 10 % of the answers, up to
+    7 ms before their state, on a loaded machine), and it would time the sending of the answer
+    from a moment after it.
     """
     sent = {}
-    for stamp, receipt in states:
-        sent.setdefault(stamp, receipt)
+    for stamp, sent_ns in states:
+        sent.setdefault(stamp, sent_ns)
     if sent:
         del sent[max(sent)]
     out, every, missing = {}, [], 0

@@ -7,10 +7,11 @@ diagnostics while it runs and to the log and the file when it stops (SIGINT or S
 The executor does not wait on the subscriptions: a timer takes whatever is waiting on every
 topic every ``take_period`` (10 ms) and writes it in the order of receipt. One wake-up for a
 batch costs a fraction of a callback per message, which in lockstep was most of what the
-recorder cost the graph. A message's log time is its receipt time (the middleware's), or with
-``log_time`` clock (the launcher's choice in lockstep) the simulation time of the last /clock
-received before it, found from the /clock messages in the same batches; the node then needs no
-clock subscription of its own (``use_sim_time``) and has no callback per step at all.
+recorder cost the graph. A message's publish time is its send time and its log time its receipt
+time, both the middleware's, as rosbag2 records them. With ``log_time`` clock (the launcher's
+choice in lockstep) the log time is instead the simulation time of the last /clock received
+before it, found from the /clock messages in the same batches; the node then needs no clock
+subscription of its own (``use_sim_time``) and has no callback per step at all.
 """
 from contextlib import ExitStack
 from operator import itemgetter
@@ -49,7 +50,8 @@ class RecorderNode(LeanNode):
         self.skipped = set()
         self.taken_by_timer = TakenByTimer()
         self.subscribed = []        # (topic, subscription)
-        self.pending = []           # (receipt ns, topic, data) received while the last take ran
+        self.pending = []           # (receipt ns, send ns, topic, data) received while the last
+                                    # take ran
         sim_time = self.get_parameter('use_sim_time').value
         self.on_clock = v['log_time'] == 'clock' or (v['log_time'] == 'auto' and sim_time)
         self.clock_ns = 0           # log_time clock: the last /clock received
@@ -133,19 +135,20 @@ class RecorderNode(LeanNode):
         batch = self.pending
         for topic, sub in self.subscribed:
             for data, info in take_waiting(sub):
-                batch.append((info.get('received_timestamp') or time.time_ns(), topic, data))
+                batch.append((info.get('received_timestamp') or time.time_ns(),
+                              info.get('source_timestamp'), topic, data))
         batch.sort(key=itemgetter(0))
         keep = len(batch)
         while not final and keep > 0 and batch[keep - 1][0] >= began:
             keep -= 1
         recorded = self.session.counts
-        for log_ns, topic, data in batch[:keep]:
+        for log_ns, sent_ns, topic, data in batch[:keep]:
             if self.on_clock:
                 if topic == CLOCK_TOPIC:
                     self.clock_ns = cdr_stamp_ns(data)
                 log_ns = self.clock_ns
             if topic in recorded:
-                self.session.take(topic, data, log_ns)
+                self.session.take(topic, data, log_ns, sent_ns)
         self.pending = batch[keep:]
 
     def count_lost(self):

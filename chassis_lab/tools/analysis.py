@@ -17,7 +17,7 @@ from ..bag.recorder import recorded_counts
 from ..bag.writer import cdr_stamp_ns
 from ..core import controllers
 from ..core.scenario import recorded_values, run_metrics
-from ..core.timing import latency_text, recorded_latency
+from ..core.timing import RECORDED_LATENCY, latency_text, recorded_latency
 from .report import metrics_table
 
 STATE_TOPIC = '/vehicle/state'
@@ -100,17 +100,22 @@ class RecordedRun:
     @cached_property
     def answer_latency(self):
         """Real time: ``core.timing.recorded_latency`` of the answers recorded (commands and
-        verdicts, on each of :data:`ANSWER_TOPICS` recorded) from the recorder's receipt times;
-        None in lockstep, whose log times are simulation time. As at the plant, the first state
-        is not timed: the plant sends it again and again until every controller has answered
-        (the start-up handshake)."""
+        verdicts, on each of :data:`ANSWER_TOPICS` recorded), from the states' send times
+        (publish time) and the answers' receipt times (log time); None in lockstep, whose log
+        times are simulation time, and in a recording whose publish times are the header
+        stamps (chassis_lab's before 2026-12-20). As at the plant, the first state is not
+        timed: the plant sends it again and again until every controller has answered (the
+        start-up handshake)."""
         if recorded_values(self.plant)['mode'] != 'realtime':
             return None
         wanted, stamped = {STATE_TOPIC, *ANSWER_TOPICS}, {}
         for m in self.recording.messages:       # one pass: a long run holds millions
             if m.topic in wanted:
-                stamped.setdefault(m.topic, []).append((cdr_stamp_ns(m.data), m.log_ns))
+                time_ns = m.publish_ns if m.topic == STATE_TOPIC else m.log_ns
+                stamped.setdefault(m.topic, []).append((cdr_stamp_ns(m.data), time_ns))
         states = stamped.pop(STATE_TOPIC)
+        if all(stamp == sent for stamp, sent in states):
+            return None
         first = min(stamp for stamp, _ in states)
         return recorded_latency([(stamp, t) for stamp, t in states if stamp != first],
                                 {t: stamped[t] for t in ANSWER_TOPICS if t in stamped})
@@ -197,8 +202,7 @@ def recording_summary(run):
         lines.append(f'- **{missing} states missing** ({cause}); gaps after '
                      f'{where or "the last state"}')
     if run.answer_latency is not None:
-        lines.append('- state -> answer latency at the recorder (an answer\'s receipt minus its '
-                     'state\'s): ' + '; '.join(
+        lines.append(f'- {RECORDED_LATENCY}: ' + '; '.join(
                          latency_text(stats, f'`{topic}`' if topic != 'all' else 'all answers')
                          for topic, stats in run.answer_latency.items()))
     for name, status in sorted(run.statuses.items()):

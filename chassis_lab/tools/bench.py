@@ -12,7 +12,7 @@ import time
 from ..config import Scenario, config_dir
 from ..core.simulate import run
 from ..core.params import ParameterError
-from ..core.timing import latency_text
+from ..core.timing import RECORDED_LATENCY, latency_text
 from .graph import check_rt_priority, isolated_env, pick_domain_id
 from .offline import offline_setup
 
@@ -415,9 +415,7 @@ def _print_1khz_targets(r, duration, rate=1000):
         'command)'))
     recorded = (r.get('recording') or {}).get('latency')
     if recorded is not None:    # the issue's own measure; both are judged
-        print("                     " + latency_text(
-            recorded, "state -> answer latency from the recording (an answer's receipt minus "
-            "its state's)"))
+        print("                     " + latency_text(recorded, RECORDED_LATENCY))
     print(f"                     target latency p99 <= 1500 us, no answer missing: "
           f"{'met' if latency else 'NOT met'}")
 

@@ -15,7 +15,7 @@ from ..core.params import ParameterError, comma_list, describe
 from ..core.reference import BETA_MAX_2DOF
 from ..core.scenario import PLANT_PARAMS
 from ..core.statefbk import DesignError
-from ..core.timing import latency_text, timing_text
+from ..core.timing import RECORDED_LATENCY, latency_text, timing_text
 from . import cli_args as checks
 from .fault_table import FAULT_KINDS
 from .report import metric_descriptions, metrics_table, run_notes
@@ -253,7 +253,7 @@ def build_parser():
         'that round-trip rate, with every node\'s CPU), analysis read-back, and real time at '
         '500 Hz and 1 kHz (jitter, missed periods, state-to-command latency) and the whole graph '
         'in real time, also at 1 kHz composed under real-time scheduling (the latency as the '
-        'plant times it and from the recording, an answer\'s receipt minus its state\'s; the '
+        'plant times it and from the recording, an answer\'s receipt minus its state\'s sending; the '
         'target holds where both meet it); where that misses the 1 kHz '
         'margins, at 500, 250 and 100 Hz in turn until one holds them: the highest rate this '
         'machine holds. Takes about four minutes (a minute more for each rate tried); keep the '
@@ -393,9 +393,7 @@ def cmd_run(args):
                 print(f"{name}: {timing_text(info['plant'])}")
             latency = (info.get('recording') or {}).get('latency')
             if latency:
-                print(f"{name}: the recording: " + latency_text(
-                    latency['all'], "state -> answer latency (an answer's receipt minus its "
-                    "state's, at the recorder)"))
+                print(f"{name}: " + latency_text(latency['all'], RECORDED_LATENCY))
         if 'report' in extra:
             print(f"comparison report: {extra['report']}")
 
