@@ -186,6 +186,12 @@ def test_realtime_run_outlives_a_killed_controller_and_reports_passive_actuators
     lacking = run.answer_latency['/suspension/force_cmd']['unanswered']
     assert 48 <= lacking - info['plant']['timeouts'] <= 52
     assert info['recording']['latency']['all']['unanswered'] == lacking
+    # the plant's last status carries its figures into the recording, and the report warns
+    assert run.plant_values['timeouts'] == info['plant']['timeouts'] > 0
+    assert run.plant_values['rate_hz'] == pytest.approx(info['plant']['rate_hz'])
+    report = (out / 'report.md').read_text()
+    assert f"actuators passive at times**: at {info['plant']['timeouts']} ticks" in report
+    assert f"the plant's own figures: real time: achieved {info['plant']['rate_hz']:.1f}" in report
     assert not processes_mentioning(str(out))
 
 

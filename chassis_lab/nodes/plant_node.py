@@ -190,9 +190,10 @@ class PlantNode(LeanNode):
             snap, self.display_waiting = self.display_waiting, None
             self.publish_display(snap)
 
-    def publish_diagnostics(self, stamp_ns, level, message):
+    def publish_diagnostics(self, stamp_ns, level, message, extra=()):
         values = dict(self.counts, **self.plant.counters(), faults=self.values['faults'] or 'none',
                       step=self.plant.k, steps=self.plant.steps, mode=self.values['mode'])
+        values.update(extra)
         values['passive'] = ','.join(self.passive_topics) or 'none'
         if level == mu.LEVEL_OK:
             if self.passive_topics:
@@ -309,19 +310,26 @@ class PlantNode(LeanNode):
                    wall_s=wall, sim_s=self.plant.k * self.plant.dt_ns * 1e-9,
                    cpu_s=time.process_time(), mode=self.values['mode'],
                    ack_wait_s=getattr(self, 'ack_wait_s', None))
-        if self.realtime:
-            out.update(period_stats(self.tick_times, 1.0 / self.values['realtime_rate']))
-            # an answer to a state sent within command_timeout of the last one may still be on
-            # its way: counted from that state's publication, not from now, after the wait for
-            # acknowledgements (up to exit_ack_timeout), in which no answer is taken
-            out.update(self.answer_times.summary(getattr(self, 'published_at', None),
-                                                 self.values['command_timeout']))
+        out.update(self.timing())
+        return out
+
+    def timing(self):
+        """Real time: the rate, jitter and missed periods, and the state -> command latency;
+        empty in lockstep."""
+        if not self.realtime:
+            return {}
+        out = period_stats(self.tick_times, 1.0 / self.values['realtime_rate'])
+        # an answer to a state sent within command_timeout of the last one may still be on its
+        # way: counted from that state's publication, not from now, after the wait for
+        # acknowledgements (up to exit_ack_timeout), in which no answer is taken
+        out.update(self.answer_times.summary(getattr(self, 'published_at', None),
+                                             self.values['command_timeout']))
         return out
 
     def finish(self, code=0, level=mu.LEVEL_OK, message='finished'):
         self.publish_waiting_display()
         stamp = self.plant.k * self.plant.dt_ns
-        self.publish_diagnostics(stamp, level, message)
+        self.publish_diagnostics(stamp, level, message, self.timing())   # in the recording too
         waited, limit = time.perf_counter(), self.values['exit_ack_timeout']
         for pub in (self.state_pub, self.diag_pub):
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=limit))

@@ -17,7 +17,7 @@ from ..bag.recorder import recorded_counts
 from ..bag.writer import cdr_stamp_ns
 from ..core import controllers
 from ..core.scenario import recorded_values, run_metrics
-from ..core.timing import RECORDED_LATENCY, latency_text, recorded_latency
+from ..core.timing import RECORDED_LATENCY, latency_text, recorded_latency, timing_text
 from .report import metrics_table
 
 STATE_TOPIC = '/vehicle/state'
@@ -79,6 +79,15 @@ class RecordedRun:
         return out
 
     @cached_property
+    def plant_values(self):
+        """plant_node's last recorded status values as numbers where they are ({} without it):
+        its counters (``timeouts``: ticks of a command topic with no fresh command) and, of a
+        real-time run that finished, its own timing (``core.timing.period_stats`` and the
+        latency it measured)."""
+        status = self.statuses.get('plant_node')
+        return {kv.key: _number(kv.value) for kv in status.values} if status else {}
+
+    @cached_property
     def yaw_reports(self):
         """yaw_smc_node's dyc/yaw_moment as arrays {'t' (s), 'reference', 'sliding', 'error',
         'yaw_moment'}, or None when not recorded."""
@@ -125,6 +134,15 @@ class RecordedRun:
         """What its plots need (:class:`plots.PlotContext`)."""
         from .plots import PlotContext
         return PlotContext.of(self.plant, self.vehicle)
+
+
+def _number(text):
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
 
 
 def label_of(path):
@@ -201,6 +219,13 @@ def recording_summary(run):
                  else 'the recorder lost them: a machine too busy for it')
         lines.append(f'- **{missing} states missing** ({cause}); gaps after '
                      f'{where or "the last state"}')
+    plant = run.plant_values
+    if 'ticks' in plant:
+        lines.append(f"- the plant's own figures: {timing_text(plant)}")
+    if plant.get('timeouts'):
+        lines.append(f"- **actuators passive at times**: at {plant['timeouts']} ticks a command "
+                     "topic had no command newer than `command_timeout` (counted per topic); the "
+                     "metrics are those of a car partly without its controllers")
     if run.answer_latency is not None:
         lines.append(f'- {RECORDED_LATENCY}: ' + '; '.join(
                          latency_text(stats, f'`{topic}`' if topic != 'all' else 'all answers')
