@@ -286,9 +286,12 @@ def _report_recording(path, label, states, progress):
                   'last status (it reports once a simulated second)', file=sys.stderr)
     missing = states - len(run.snapshots)
     if missing or dropped or not run.recording.complete:
-        print('; '.join([f'warning: the recording misses {missing} of {states} states',
-                         f'recorder drops: {dropped or "none"}', *run.recording.recovery]),
-              file=sys.stderr)
+        lacks = ([f'the recording misses {missing} of the {states} states'] if missing else
+                 [f'the recording has all {states} states'])
+        if dropped:
+            lacks.append('messages dropped (lost on the way to the recorder, or not written): '
+                         + ', '.join(f'{n} on {t}' for t, n in sorted(dropped.items())))
+        print('warning: ' + '; '.join(lacks + run.recording.recovery), file=sys.stderr)
     return {'path': str(path), 'report': str(report), 'messages': len(run.recording.messages),
             'states': len(run.snapshots), 'missing_states': missing, 'dropped': dropped,
             'latency': run.answer_latency}
@@ -340,20 +343,26 @@ class _Progress:
         self.enabled = enabled
         self.tty = sys.stderr.isatty()
         self.last = 0.0
+        self.shown = None       # the simulation time of the last line shown
 
     def show(self, received, expected, wall):
         if not self.enabled or not received or wall - self.last < (0.5 if self.tty else 5.0):
             return
         self.last = wall
-        t = min(received - 1, expected - 1) / max(expected - 1, 1) * self.duration
+        self.shown = t = self._sim_time(received, expected)
         text = (f'  t = {t:7.2f} / {self.duration:g} s  ({100 * t / self.duration:5.1f} %)  '
                 f'{t / wall:5.2f}x real time')
         print(('\r' + text) if self.tty else text, end='' if self.tty else '\n', file=sys.stderr,
               flush=True)
 
+    def _sim_time(self, received, expected):
+        return min(received - 1, expected - 1) / max(expected - 1, 1) * self.duration
+
     def done(self, received, expected, wall):
-        """The last line: where the run ended (100 % when every state came)."""
-        if self.enabled and received and wall > 0:
+        """The last line: where the run ended (100 % when every state came), unless the last
+        line shown said so already."""
+        if (self.enabled and received and wall > 0
+                and (self.tty or self._sim_time(received, expected) != self.shown)):
             self.last = float('-inf')
             self.show(received, expected, wall)
         if self.enabled and self.tty:
