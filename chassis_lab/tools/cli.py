@@ -75,7 +75,11 @@ def build_parser():
                          help='run a scenario through the node graph (one process per node)',
                          description='Start plant_node and the controller nodes as processes, '
                          'wait for the end of the scenario, stop them and print the metrics '
-                         'computed from what was observed on vehicle/state.', epilog=EPILOG)
+                         'computed from what was observed on vehicle/state; in real time also '
+                         'the rate, jitter, missed periods and state -> command latency the '
+                         'plant measured, and the latency from the recording. The run folder '
+                         'keeps them all: metrics.json, plant_stats.json (the plant\'s own '
+                         'figures), report.md (with plots) and recording.mcap.', epilog=EPILOG)
     _scenario_args(run)
     run.add_argument('--mode', choices=('lockstep', 'realtime'), default=None,
                      help="plant timing (default: the scenario's, else lockstep)")
