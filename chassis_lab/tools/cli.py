@@ -257,8 +257,8 @@ def build_parser():
         'that round-trip rate, with every node\'s CPU), analysis read-back, and real time at '
         '500 Hz and 1 kHz (jitter, missed periods, state-to-command latency) and the whole graph '
         'in real time, also at 1 kHz composed under real-time scheduling (the latency as the '
-        'plant times it and from the recording, an answer\'s receipt minus its state\'s sending; the '
-        'target holds where both meet it); where that misses the 1 kHz '
+        'plant times it and from the recording, an answer\'s receipt minus its state\'s '
+        'sending; the target holds where both meet it); where that misses the 1 kHz '
         'margins, at 500, 250 and 100 Hz in turn until one holds them: the highest rate this '
         'machine holds. Takes about four minutes (a minute more for each rate tried); keep the '
         'machine otherwise idle.')
