@@ -582,3 +582,18 @@ def diagnostics_msg(stamp_ns, name, level, message, values):
     array = DiagnosticArray(status=[status])
     array.header.stamp = ns_to_time(stamp_ns)
     return array
+
+
+def status_values(status):
+    """{key: value} of a diagnostic_msgs/DiagnosticStatus, each value an int or a float where
+    it reads as one (:func:`diagnostics_msg` wrote it with ``str``), else the text."""
+    return {kv.key: _number(kv.value) for kv in status.values}
+
+
+def _number(text):
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text

@@ -101,6 +101,15 @@ def test_diagnostics_carry_key_values():
     assert msg.status[0].values[0].key == 'dropped' and msg.status[0].values[0].value == '3'
 
 
+def test_status_values_read_back_as_numbers_where_they_are():
+    values = {'dropped': 3, 'rate_hz': 999.25, 'jitter_p99_us': 1e-7, 'passive': 'none',
+              'mode': 'realtime', 'passive_topics': 'suspension/force_cmd,dyc/torque_cmd'}
+    msg = mu.diagnostics_msg(5, 'plant_node', mu.LEVEL_OK, 'x', values)
+    read = mu.status_values(msg.status[0])
+    assert read == values
+    assert type(read['dropped']) is int and type(read['rate_hz']) is float
+
+
 def plant_of(*overrides, scenario='dry_lane_change_30ms.yaml'):
     from chassis_lab.config import Scenario
     from chassis_lab.core.scenario import build_plant

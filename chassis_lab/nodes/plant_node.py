@@ -304,13 +304,14 @@ class PlantNode(LeanNode):
 
     # --- end of run -------------------------------------------------------------------------
 
-    def stats(self):
+    def stats(self, timing):
+        """The run's counters and times for ``stats_file``, with the :meth:`timing` given."""
         wall = time.monotonic() - getattr(self, 'run_started', self.started)
         out = dict(self.counts, **self.plant.counters(), steps=self.plant.k,
                    wall_s=wall, sim_s=self.plant.k * self.plant.dt_ns * 1e-9,
                    cpu_s=time.process_time(), mode=self.values['mode'],
                    ack_wait_s=getattr(self, 'ack_wait_s', None))
-        out.update(self.timing())
+        out.update(timing)
         return out
 
     def timing(self):
@@ -329,14 +330,15 @@ class PlantNode(LeanNode):
     def finish(self, code=0, level=mu.LEVEL_OK, message='finished'):
         self.publish_waiting_display()
         stamp = self.plant.k * self.plant.dt_ns
-        self.publish_diagnostics(stamp, level, message, self.timing())   # in the recording too
+        timing = self.timing()
+        self.publish_diagnostics(stamp, level, message, timing)     # into the recording too
         waited, limit = time.perf_counter(), self.values['exit_ack_timeout']
         for pub in (self.state_pub, self.diag_pub):
             pub.wait_for_all_acked(rclpy.duration.Duration(seconds=limit))
         self.ack_wait_s = time.perf_counter() - waited
         if self.values['stats_file']:
             with open(self.values['stats_file'], 'w') as f:
-                json.dump(self.stats(), f, indent=1)
+                json.dump(self.stats(timing), f, indent=1)
         if code == 0:
             counters = self.plant.counters()
             clipping = ', '.join(f'{counters[f"{p}saturated"]} {kind} commands clipped here and '

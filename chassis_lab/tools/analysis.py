@@ -85,7 +85,7 @@ class RecordedRun:
         real-time run that finished, its own timing (``core.timing.period_stats`` and the
         latency it measured)."""
         status = self.statuses.get('plant_node')
-        return {kv.key: _number(kv.value) for kv in status.values} if status else {}
+        return mu.status_values(status) if status else {}
 
     @cached_property
     def yaw_reports(self):
@@ -134,15 +134,6 @@ class RecordedRun:
         """What its plots need (:class:`plots.PlotContext`)."""
         from .plots import PlotContext
         return PlotContext.of(self.plant, self.vehicle)
-
-
-def _number(text):
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
 
 
 def label_of(path):
@@ -233,7 +224,7 @@ def recording_summary(run):
     for name, status in sorted(run.statuses.items()):
         if name == 'recorder_node':
             continue
-        values = {kv.key: kv.value for kv in status.values}
+        values = mu.status_values(status)
         counts = ', '.join(f'{k} {values[k]}' for k in ('saturated', 'at_limit', 'torque_saturated',
                                                           'torque_at_limit') if k in values)
         lines.append(f'- {name} said last: {LEVELS.get(status.level, status.level)} '

@@ -265,6 +265,7 @@ def graph_parameters(scenario, controllers, mode=None, recording=None, stats_fil
 def _report_recording(path, label, states, progress):
     """Read the recording back, write its report; what it holds and what the recorder lost.
     ``progress``: say so first (a long run's read-back and plots take a while)."""
+    from .. import msgs_util as mu
     from ..bag.reader import RecordingError
     from ..bag.recorder import recorded_counts
     from .analysis import load_run, write_report
@@ -278,10 +279,10 @@ def _report_recording(path, label, states, progress):
     dropped = {t: c.dropped for t, c in recorded_counts(run.recording.metadata).items()
                if c.dropped}
     for name, status in sorted(run.statuses.items()):
-        values = {kv.key: kv.value for kv in status.values}
+        values = mu.status_values(status)
         if status.level >= 1:     # WARN or ERROR: a condition of the run the user must know
             print(f'warning: {name}: {status.message}', file=sys.stderr)
-        if name != PLANT_NODE and int(values.get('saturated', 0) or 0):
+        if name != PLANT_NODE and values.get('saturated'):
             print(f"note: {name} clipped {values['saturated']} commands at its limit by its "
                   'last status (it reports once a simulated second)', file=sys.stderr)
     missing = states - len(run.snapshots)

@@ -36,11 +36,11 @@ class StateObserver(LeanNode):
     def on_diagnostics(self, msg):
         for status in msg.status:
             if status.name == RECORDER_NODE:
-                self.recorder_counts = {kv.key: kv.value for kv in status.values}
+                self.recorder_counts = mu.status_values(status)
 
     def recorder_received(self, topic):
         """Messages the recorder says it has received on ``topic`` (0 before it says)."""
-        return int(self.recorder_counts.get(f'{topic} received', 0))
+        return self.recorder_counts.get(f'{topic} received', 0)
 
     def subscribes(self, node_name, topic):
         """True once ``node_name`` has a subscription on ``topic`` in the graph."""
