@@ -13,6 +13,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from chassis_lab import msgs_util as mu
+from chassis_lab.bag.writer import cdr_stamp_ns
 from chassis_lab.config import Scenario
 from chassis_lab.tools.graph import pick_domain_id
 from chassis_lab.tools.offline import run_offline
@@ -181,10 +182,17 @@ def test_realtime_run_outlives_a_killed_controller_and_reports_passive_actuators
     assert 'actuators passive: no command on suspension/force_cmd' in final.message
     late = [s for s in run.snapshots if s.t > 5.0]
     assert late and all(np.all(s.u == 0.0) for s in late)
-    # the recording lacks an answer to each state from the kill on: the ticks the plant went
-    # passive (older than command_timeout, 50 ms = 50 states) and the 50 states before that
+    # the plant went passive command_timeout (50 ms) and a tick after the last answer it
+    # took, the last the recording holds unless the one or the other lost the very last ones
+    stamps = {}
+    for m in run.recording.messages:
+        stamps.setdefault(m.topic, []).append(cdr_stamp_ns(m.data) * 1e-9)
+    last = max(stamps['/suspension/force_cmd'])
+    since = run.plant_values['passive_since']
+    assert abs(since - (last + 0.050 + 0.001)) <= 0.0025
+    assert info['plant']['passive_since'] == {'suspension/force_cmd': pytest.approx(since)}
     lacking = run.answer_latency['/suspension/force_cmd']['unanswered']
-    assert 48 <= lacking - info['plant']['timeouts'] <= 52
+    assert lacking >= sum(1 for t in stamps['/vehicle/state'] if t > last) - 1   # the last isn't timed
     assert info['recording']['latency']['all']['unanswered'] == lacking
     # the plant's last status carries its figures into the recording, and the report warns
     assert run.plant_values['timeouts'] == info['plant']['timeouts'] > 0
@@ -192,6 +200,7 @@ def test_realtime_run_outlives_a_killed_controller_and_reports_passive_actuators
     report = (out / 'report.md').read_text()
     assert f"actuators passive at times**: at {info['plant']['timeouts']} ticks" in report
     assert f"the plant's own figures: real time: achieved {info['plant']['rate_hz']:.1f}" in report
+    assert f"passive to the end on `suspension/force_cmd` from t = {since:.3f} s" in report
     assert not processes_mentioning(str(out))
 
 

@@ -140,7 +140,10 @@ def test_realtime_plant_holds_commands_and_goes_passive_on_timeout(tmp_path):
     assert answered and all(s.level == mu.LEVEL_OK for s in answered)
     assert silent and all(s.level == mu.LEVEL_WARN and 'actuators passive' in s.message
                           and 'suspension/force_cmd' in s.message for s in silent)
-    assert {kv.key: kv.value for kv in final.values}['passive'] == 'suspension/force_cmd'
+    values = mu.status_values(final)
+    assert values['passive'] == 'suspension/force_cmd'
+    # the last command is stamped 0.495 s: the first tick more than 0.25 s later is at 0.750 s
+    assert values['passive_since'] == 0.75
 
 
 def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):

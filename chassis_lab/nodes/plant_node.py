@@ -50,7 +50,8 @@ class PlantNode(LeanNode):
         self.done = Future()   # result: the process exit code
         self.resends = 0       # of the state now waiting for its answers
         self.counts = {'dropped': 0, 'stale': 0, 'resent': 0, 'timeouts': 0}
-        self.passive_topics = []     #: command topics timed out at the last real-time tick
+        self.passive_since = {}      #: command topics timed out at the last real-time tick: the
+                                     #: simulation time (ns) of the first tick of that stretch
         self.answer_times = AnswerTimes(self.topics)   #: real time, from the first tick on
         self.tick_times = []
         self.display_waiting = None  #: real time: the snapshot whose display views await its commands
@@ -194,11 +195,13 @@ class PlantNode(LeanNode):
         values = dict(self.counts, **self.plant.counters(), faults=self.values['faults'] or 'none',
                       step=self.plant.k, steps=self.plant.steps, mode=self.values['mode'])
         values.update(extra)
-        values['passive'] = ','.join(self.passive_topics) or 'none'
+        values['passive'] = ','.join(self.passive_since) or 'none'
+        values['passive_since'] = ','.join(f'{ns * 1e-9:.6f}' for ns in
+                                           self.passive_since.values()) or 'none'
         if level == mu.LEVEL_OK:
-            if self.passive_topics:
+            if self.passive_since:
                 message = (f'{message}; actuators passive: no command on '
-                           f'{", ".join(self.passive_topics)} for more than '
+                           f'{", ".join(self.passive_since)} for more than '
                            f'{self.values["command_timeout"]:g} s')
                 level = mu.LEVEL_WARN
             for severity, text in self.plant.conditions():
@@ -287,19 +290,19 @@ class PlantNode(LeanNode):
         self.tick_times.append(time.perf_counter())
         now_ns = self.plant.k * self.plant.dt_ns
         timeout_ns = self.values['command_timeout'] * 1e9
-        commands, passive = {}, []
+        commands, passive = {}, {}
         for topic in self.topics:
             stamp_ns, value = self.held[topic]
             if stamp_ns is None or (timeout_ns > 0 and now_ns - stamp_ns > timeout_ns):
                 self.counts['timeouts'] += 1
                 if self.plant.k > 0:
-                    passive.append(topic)
+                    passive[topic] = self.passive_since.get(topic, now_ns)
                     self.get_logger().warn(f'{topic}: no command newer than '
                                            f'{self.values["command_timeout"]} s; actuators passive',
                                            throttle_duration_sec=1.0)
             else:
                 commands[COMMAND_KINDS[topic]] = value
-        self.passive_topics = passive
+        self.passive_since = passive
         self.advance(commands, min(self.substeps, self.plant.steps - self.plant.k))
 
     # --- end of run -------------------------------------------------------------------------
@@ -310,7 +313,8 @@ class PlantNode(LeanNode):
         out = dict(self.counts, **self.plant.counters(), steps=self.plant.k,
                    wall_s=wall, sim_s=self.plant.k * self.plant.dt_ns * 1e-9,
                    cpu_s=time.process_time(), mode=self.values['mode'],
-                   ack_wait_s=getattr(self, 'ack_wait_s', None))
+                   ack_wait_s=getattr(self, 'ack_wait_s', None),
+                   passive_since={t: ns * 1e-9 for t, ns in self.passive_since.items()})
         out.update(timing)
         return out
 

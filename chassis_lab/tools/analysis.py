@@ -182,6 +182,17 @@ def load_run(path, vehicle=None, label=None):
     return RecordedRun(label or label_of(path), rec, recorded_vehicle, plant, snapshots)
 
 
+def passive_to_the_end(plant):
+    """The sentence's end naming the command topics still timed out at the plant's last status
+    and when they went passive, from its ``passive`` and ``passive_since`` values; '' if none."""
+    topics = [t for t in str(plant.get('passive', 'none')).split(',') if t != 'none']
+    since = str(plant.get('passive_since', '')).split(',')
+    if not topics or len(since) != len(topics):
+        return ''
+    return '; passive to the end on ' + ', '.join(f'`{t}` from t = {float(s):.3f} s'
+                                                   for t, s in zip(topics, since))
+
+
 def recording_summary(run):
     """Markdown lines: the recording's files, span, completeness and per-topic counts."""
     rec = run.recording
@@ -216,7 +227,8 @@ def recording_summary(run):
     if plant.get('timeouts'):
         lines.append(f"- **actuators passive at times**: at {plant['timeouts']} ticks a command "
                      "topic had no command newer than `command_timeout` (counted per topic); the "
-                     "metrics are those of a car partly without its controllers")
+                     "metrics are those of a car partly without its controllers" +
+                     passive_to_the_end(plant))
     if run.answer_latency is not None:
         lines.append(f'- {RECORDED_LATENCY}: ' + '; '.join(
                          latency_text(stats, f'`{topic}`' if topic != 'all' else 'all answers')
