@@ -159,3 +159,19 @@ def test_sigint_lets_a_running_callback_finish_then_the_node_exits(tmp_path):
         proc.kill()
     assert proc.returncode == 0, out
     assert out.splitlines()[0] == 'callback finished' and 'Traceback' not in out
+
+
+def test_a_warning_now_and_then_is_logged_once_a_period_per_key(context, capfd):
+    node = LeanNode('warner', context=context)
+    try:
+        for _ in range(50):
+            node.warn_now_and_then('a', 'first kind')
+            node.warn_now_and_then('b', 'second kind')
+        time.sleep(0.25)
+        node.warn_now_and_then('a', 'first kind', period=0.2)     # a period later: again
+        node.warn_now_and_then('b', 'second kind')                # within its 1 s: not
+    finally:
+        node.destroy_node()
+    err = capfd.readouterr().err
+    assert err.count('first kind') == 2 and err.count('second kind') == 1
+    assert '[WARN]' in err

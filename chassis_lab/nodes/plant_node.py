@@ -216,8 +216,8 @@ class PlantNode(LeanNode):
             stamp_ns, u = mu.decode_corner_command(msg)
         except mu.MessageError as e:
             self.counts['dropped'] += 1
-            self.get_logger().warn(f'dropped command on {topic}: {e} ({self.counts["dropped"]} so far)',
-                                   throttle_duration_sec=1.0)
+            self.warn_now_and_then(('dropped', topic), f'dropped command on {topic}: {e} '
+                                   f'({self.counts["dropped"]} so far)')
             return
         if self.done.done():
             return
@@ -297,9 +297,8 @@ class PlantNode(LeanNode):
                 self.counts['timeouts'] += 1
                 if self.plant.k > 0:
                     passive[topic] = self.passive_since.get(topic, now_ns)
-                    self.get_logger().warn(f'{topic}: no command newer than '
-                                           f'{self.values["command_timeout"]} s; actuators passive',
-                                           throttle_duration_sec=1.0)
+                    self.warn_now_and_then(('timeout', topic), f'{topic}: no command newer than '
+                                           f'{self.values["command_timeout"]} s; actuators passive')
             else:
                 commands[COMMAND_KINDS[topic]] = value
         self.passive_since = passive

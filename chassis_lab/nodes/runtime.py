@@ -33,6 +33,24 @@ class LeanNode(Node):
     Our nodes' QoS pairs are fixed and tested; ``ros2 topic info -v`` shows the offers.
     """
 
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._warned_at = {}
+
+    def warn_now_and_then(self, key, text, period=1.0):
+        """Log ``text`` as a warning unless one under ``key`` was logged less than ``period``
+        seconds (wall) ago.
+
+        For warnings that can come with every message or tick. rclpy's ``throttle_duration_sec``
+        looks up its caller's source line (``inspect``) before it throttles: 2.7 ms a call on
+        this machine on a slow day, where a 1 kHz tick has 1 ms, so a plant whose commands time
+        out fell further behind for saying so.
+        """
+        now = time.monotonic()
+        if now - self._warned_at.get(key, -period) >= period:
+            self._warned_at[key] = now
+            self.get_logger().warn(text)
+
     def create_publisher(self, *args, event_callbacks=None, **kwargs):
         events = event_callbacks or PublisherEventCallbacks(use_default_callbacks=False)
         return super().create_publisher(*args, event_callbacks=events, **kwargs)
@@ -303,7 +321,7 @@ def decoded(node, decode, msg, topic):
     try:
         return decode(msg)
     except mu.MessageError as e:
-        node.get_logger().warn(f'ignored {topic}: {e}', throttle_duration_sec=1.0)
+        node.warn_now_and_then(('ignored', topic), f'ignored {topic}: {e}')
         return None
 
 
