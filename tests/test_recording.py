@@ -135,6 +135,38 @@ def test_analysis_metrics_equal_the_launchers(recorded):
     assert analysed['recordings'][label]['complete']
 
 
+def test_a_recording_without_the_plants_final_status_says_so(recorded, tmp_path):
+    """A copy of the run's recording (written with the mcap library) without the plant's final
+    status, as a recorder that lost it on a busy machine leaves: the summary says the status is
+    missing, not that the run did not finish (its states reach the end)."""
+    from mcap.writer import Writer
+    from chassis_lab.tools.analysis import recording_summary
+    source, copy = recorded[1] / 'recording.mcap', tmp_path / 'lost_status.mcap'
+    with open(source, 'rb') as f:
+        messages = list(make_reader(f).iter_messages())
+    final = [i for i, (_, channel, m) in enumerate(messages) if channel.topic == '/diagnostics'
+             and b'plant_node' in m.data and b'finished' in m.data]
+    assert len(final) == 1
+    del messages[final[0]]
+    with open(copy, 'wb') as f:
+        w = Writer(f)
+        w.start(profile='ros2')
+        schemas, channels = {}, {}
+        for schema, channel, m in messages:
+            if schema.id not in schemas:
+                schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = w.register_channel(channel.topic, channel.message_encoding,
+                                                          schemas[schema.id], channel.metadata)
+            w.add_message(channels[channel.id], m.log_time, m.data, m.publish_time, m.sequence)
+        w.finish()
+    run = load_run(copy)
+    assert not run.finished and run.missing_states[0] == 0
+    summary = '\n'.join(recording_summary(run))
+    assert "the plant's final status is not in the recording" in summary
+    assert 'states reach t = 1.500 s of 1.5 s' in summary and 'did not finish' not in summary
+
+
 def test_analysis_compares_recordings_with_plots(recorded, tmp_path):
     out = recorded[1]
     result = chassis_lab('analyze', out / 'recording.mcap', '--compare', out / 'recording.mcap',

@@ -211,10 +211,17 @@ def recording_summary(run):
                      f'{run.snapshots[-1].t:.3f} s of {recorded_values(run.plant)["duration"]:g} s')
     elif not run.finished:
         status = run.statuses.get('plant_node')
-        lines.append(f'- **the run did not finish**: its states end at t = {run.snapshots[-1].t:.3f} '
-                     f's of {recorded_values(run.plant)["duration"]:g} s' +
-                     (f' (plant_node said last: "{status.message}")' if status else
-                      ' (no status from plant_node)'))
+        said = (f'plant_node said last: "{status.message}"' if status else
+                'no status from plant_node')
+        duration, end = recorded_values(run.plant)['duration'], run.snapshots[-1].t
+        if end >= duration - 1e-9:
+            lines.append(f"- **the plant's final status is not in the recording** (lost on the way "
+                         f"to the recorder, or the recorder stopped before it): its states reach "
+                         f"t = {end:.3f} s of {duration:g} s; {said}, and its figures below are "
+                         "from that status")
+        else:
+            lines.append(f'- **the run did not finish**: its states end at t = {end:.3f} s of '
+                         f'{duration:g} s ({said})')
     if missing:
         where = ', '.join(f'{a:.3f}–{b:.3f} s' for a, b in gaps[:5]) + (' …' if len(gaps) > 5 else '')
         cause = ('lost with the damaged part of the file' if rec.damaged
