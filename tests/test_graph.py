@@ -204,6 +204,32 @@ def test_realtime_run_outlives_a_killed_controller_and_reports_passive_actuators
     assert not processes_mentioning(str(out))
 
 
+def test_realtime_run_with_a_starved_launcher_warns_and_gives_the_metrics_of_what_it_has(tmp_path):
+    """Real time waits for no one: the launcher stopped (SIGSTOP) for 4 s of a 1 kHz run falls
+    more than the plant's 1 000 kept states behind and loses states. The run still ends well:
+    the launcher warns how many it observed, prints the metrics of those, and metrics.json
+    gives both counts."""
+    out = tmp_path / 'starved'
+    proc = chassis_lab_process('run', BUMP, '--controller', 'lqr', '--mode', 'realtime', '--quiet',
+                               '--no-record', '--set', 'duration=8', '--domain-id', domain(),
+                               '--out', out, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    log, deadline = out / 'logs' / 'plant_node.log', time.monotonic() + 60
+    while time.monotonic() < deadline and not (log.exists() and 'run started' in log.read_text()):
+        time.sleep(0.1)
+    time.sleep(1.0)
+    os.kill(proc.pid, signal.SIGSTOP)
+    time.sleep(4.0)
+    os.kill(proc.pid, signal.SIGCONT)
+    printed, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    info = json.loads((out / 'metrics.json').read_text())['run']
+    observed, published = info['observed_states'], info['published_states']
+    assert published == 8001 and observed < published
+    assert f'observed {observed} of {published} states on vehicle/state' in err
+    assert 'heave_acc_rms' in printed
+    assert not processes_mentioning(str(out))
+
+
 @pytest.mark.parametrize('override, words', [
     ('speed=-1', ["'speed'"]),
     ('suspension_lqr_node:lqr.w_r1=0', ['R must be positive definite']),

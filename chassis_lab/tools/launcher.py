@@ -148,8 +148,12 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
             raise RunError(f'plant_node exited with code {plant.returncode}:\n'
                            + procs.log_tail(PLANT_NODE))
         snapshots = observer.ordered()
-        if len(snapshots) != published:
+        if len(snapshots) != published and not realtime:
             raise RunError(f'observed {len(snapshots)} of {published} states on vehicle/state')
+        if len(snapshots) != published:   # real time waits for no one: a starved observer loses
+            print(f'warning: the launcher observed {len(snapshots)} of {published} states on '
+                  'vehicle/state (a machine too busy for it: the plant keeps only so many for '
+                  'a reader that lags); the metrics printed are of those', file=sys.stderr)
         if record:   # let the recorder take the last states before it is stopped
             _spin_until(executor, procs,
                         lambda: observer.recorder_received('/vehicle/state') >= observer.received,
@@ -171,7 +175,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
             'real_time_factor': scenario.plant['duration'] / max(run_s, 1e-9),
             'cpu_s': cpu, 'rt_priority': rt_priority,
             'processes': {PLANT_NODE if g is plant_group else '+'.join(g): g for g in groups},
-            'exited_during_run': exited}
+            'exited_during_run': exited, 'observed_states': len(snapshots),
+            'published_states': published}
     if stats and stats_path.exists():
         info['plant'] = json.loads(stats_path.read_text())
     if record:
