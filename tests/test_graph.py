@@ -208,10 +208,10 @@ def test_realtime_run_with_a_starved_launcher_warns_and_gives_the_metrics_of_wha
     """Real time waits for no one: the launcher stopped (SIGSTOP) for 4 s of a 1 kHz run falls
     more than the plant's 1 000 kept states behind and loses states. The run still ends well:
     the launcher warns how many it observed, prints the metrics of those, and metrics.json
-    gives both counts."""
+    gives both counts; the recording's missing states are counted against the published."""
     out = tmp_path / 'starved'
     proc = chassis_lab_process('run', BUMP, '--controller', 'lqr', '--mode', 'realtime', '--quiet',
-                               '--no-record', '--set', 'duration=8', '--domain-id', domain(),
+                               '--set', 'duration=8', '--domain-id', domain(),
                                '--out', out, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     log, deadline = out / 'logs' / 'plant_node.log', time.monotonic() + 60
     while time.monotonic() < deadline and not (log.exists() and 'run started' in log.read_text()):
@@ -227,6 +227,9 @@ def test_realtime_run_with_a_starved_launcher_warns_and_gives_the_metrics_of_wha
     assert published == 8001 and observed < published
     assert f'observed {observed} of {published} states on vehicle/state' in err
     assert 'heave_acc_rms' in printed
+    # the recorder was not starved: what it lacks is counted against what the plant published
+    recorded = info['recording']
+    assert recorded['missing_states'] == published - recorded['states'] >= 0
     assert not processes_mentioning(str(out))
 
 

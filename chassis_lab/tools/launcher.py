@@ -180,7 +180,7 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     if stats and stats_path.exists():
         info['plant'] = json.loads(stats_path.read_text())
     if record:
-        info['recording'] = _report_recording(recording, label, len(snapshots), progress)
+        info['recording'] = _report_recording(recording, label, published, progress)
     (out / 'metrics.json').write_text(json.dumps({'metrics': metrics, 'run': info}, indent=1))
     return snapshots, metrics, info
 
@@ -268,8 +268,9 @@ def graph_parameters(scenario, controllers, mode=None, recording=None, stats_fil
 
 
 def _report_recording(path, label, states, progress):
-    """Read the recording back, write its report; what it holds and what the recorder lost.
-    ``progress``: say so first (a long run's read-back and plots take a while)."""
+    """Read the recording back, write its report; what it holds of the ``states`` the plant
+    published and what the recorder lost. ``progress``: say so first (a long run's read-back
+    and plots take a while)."""
     from .. import msgs_util as mu
     from ..bag.reader import RecordingError
     from ..bag.recorder import recorded_counts
