@@ -179,7 +179,7 @@ def test_realtime_run_outlives_a_killed_controller_and_reports_passive_actuators
     run = load_run(out / 'recording.mcap')
     final = run.statuses['plant_node']
     assert final.message.startswith('finished') and final.level == ord(mu.LEVEL_WARN)
-    assert 'actuators passive: no command on suspension/force_cmd' in final.message
+    assert 'actuators passive: no command newer than 0.05 s on suspension/force_cmd' in final.message
     late = [s for s in run.snapshots if s.t > 5.0]
     assert late and all(np.all(s.u == 0.0) for s in late)
     # the plant went passive command_timeout (50 ms) and a tick after the last answer it
@@ -204,15 +204,18 @@ def test_realtime_run_outlives_a_killed_controller_and_reports_passive_actuators
     assert not processes_mentioning(str(out))
 
 
-def test_realtime_run_with_a_starved_launcher_warns_and_gives_the_metrics_of_what_it_has(tmp_path):
-    """Real time waits for no one: the launcher stopped (SIGSTOP) for 4 s of a 1 kHz run falls
-    more than the plant's 1 000 kept states behind and loses states. The run still ends well:
-    the launcher warns how many it observed, prints the metrics of those, and metrics.json
-    gives both counts; the recording's missing states are counted against the published."""
+def test_realtime_run_with_a_starved_launcher_warns_and_gives_the_recordings_metrics(tmp_path):
+    """Real time waits for no one: the launcher stopped (SIGSTOP) for 4 s of an 8 s 1 kHz run
+    falls more than the plant's 1 000 kept states behind and loses states, the bump's among
+    them. The run still ends well: the launcher warns how many it observed and gives the
+    metrics of the recording, which has them (as analyze does); its real-time factor ends with
+    the plant, not with its wait for states that never come."""
+    from chassis_lab.tools.analysis import load_run
     out = tmp_path / 'starved'
     proc = chassis_lab_process('run', BUMP, '--controller', 'lqr', '--mode', 'realtime', '--quiet',
-                               '--set', 'duration=8', '--domain-id', domain(),
-                               '--out', out, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                               '--set', 'duration=8', '--set', 'road.bump.start=66.0',  # at 3 s
+                               '--domain-id', domain(), '--json', '--out', out,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     log, deadline = out / 'logs' / 'plant_node.log', time.monotonic() + 60
     while time.monotonic() < deadline and not (log.exists() and 'run started' in log.read_text()):
         time.sleep(0.1)
@@ -225,11 +228,14 @@ def test_realtime_run_with_a_starved_launcher_warns_and_gives_the_metrics_of_wha
     info = json.loads((out / 'metrics.json').read_text())['run']
     observed, published = info['observed_states'], info['published_states']
     assert published == 8001 and observed < published
-    assert f'observed {observed} of {published} states on vehicle/state' in err
-    assert 'heave_acc_rms' in printed
     # the recorder was not starved: what it lacks is counted against what the plant published
     recorded = info['recording']
     assert recorded['missing_states'] == published - recorded['states'] >= 0
+    assert recorded['states'] > observed and info['metrics_from'] == 'recording'
+    assert (f"observed {observed} of {published} states on vehicle/state" in err and
+            f"the metrics printed are the recording's, of its {recorded['states']} states" in err)
+    assert json.loads(printed)['metrics']['lqr'] == load_run(out / 'recording.mcap').metrics
+    assert info['real_time_factor'] >= 8.0 / (info['plant']['wall_s'] + 1.0)
     assert not processes_mentioning(str(out))
 
 

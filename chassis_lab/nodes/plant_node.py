@@ -200,9 +200,9 @@ class PlantNode(LeanNode):
                                            self.passive_since.values()) or 'none'
         if level == mu.LEVEL_OK:
             if self.passive_since:
-                message = (f'{message}; actuators passive: no command on '
-                           f'{", ".join(self.passive_since)} for more than '
-                           f'{self.values["command_timeout"]:g} s')
+                # late commands count as none: "no command on" would read as a dead controller
+                message = (f'{message}; actuators passive: no command newer than '
+                           f'{self.values["command_timeout"]:g} s on {", ".join(self.passive_since)}')
                 level = mu.LEVEL_WARN
             for severity, text in self.plant.conditions():
                 message = f'{message}; {text}'

@@ -135,13 +135,15 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
                 else:
                     _check_exits(procs, 'during the run')
                 cpu.update({k: v for k, v in procs.cpu().items() if v is not None})
-        drain_until = time.monotonic() + 3.0
+        plant_exit = time.monotonic()
+        drain_until = plant_exit + 3.0
         while observer.received < published and time.monotonic() < drain_until:
             executor.spin_once(timeout_sec=0.05)
         end = time.monotonic()
         if last_state is None and observer.received >= published:
             last_state = end
-        run_s = (last_state or end) - (first_state or end)
+        # states the observer lost never come: the run ended with the plant, not the wait
+        run_s = (last_state or plant_exit) - (first_state or end)
         ticker.done(observer.received, published, run_s)
         wall, startup = end - started, (first_state or end) - started
         if plant.returncode != 0:
@@ -150,10 +152,6 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         snapshots = observer.ordered()
         if len(snapshots) != published and not realtime:
             raise RunError(f'observed {len(snapshots)} of {published} states on vehicle/state')
-        if len(snapshots) != published:   # real time waits for no one: a starved observer loses
-            print(f'warning: the launcher observed {len(snapshots)} of {published} states on '
-                  'vehicle/state (a machine too busy for it: the plant keeps only so many for '
-                  'a reader that lags); the metrics printed are of those', file=sys.stderr)
         if record:   # let the recorder take the last states before it is stopped
             _spin_until(executor, procs,
                         lambda: observer.recorder_received('/vehicle/state') >= observer.received,
@@ -179,8 +177,19 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
             'published_states': published}
     if stats and stats_path.exists():
         info['plant'] = json.loads(stats_path.read_text())
+    recorded = None
     if record:
-        info['recording'] = _report_recording(recording, label, published, progress)
+        info['recording'], recorded = _report_recording(recording, label, published, progress)
+    if len(snapshots) != published:   # real time waits for no one: a starved observer loses
+        better = recorded is not None and len(recorded.snapshots) > len(snapshots)
+        if better:
+            metrics = recorded.metrics
+        print(f'warning: the launcher observed {len(snapshots)} of {published} states on '
+              'vehicle/state (a machine too busy for it: the plant keeps only so many for a reader '
+              'that lags); the metrics printed are ' +
+              (f"the recording's, of its {len(recorded.snapshots)} states (as chassis-lab analyze "
+               'gives them)' if better else 'of those observed'), file=sys.stderr)
+        info['metrics_from'] = 'recording' if better else 'observer'
     (out / 'metrics.json').write_text(json.dumps({'metrics': metrics, 'run': info}, indent=1))
     return snapshots, metrics, info
 
@@ -268,9 +277,9 @@ def graph_parameters(scenario, controllers, mode=None, recording=None, stats_fil
 
 
 def _report_recording(path, label, states, progress):
-    """Read the recording back, write its report; what it holds of the ``states`` the plant
-    published and what the recorder lost. ``progress``: say so first (a long run's read-back
-    and plots take a while)."""
+    """Read the recording back and write its report: (what it holds of the ``states`` the plant
+    published and what the recorder lost, the :class:`analysis.RecordedRun`). ``progress``: say
+    so first (a long run's read-back and plots take a while)."""
     from .. import msgs_util as mu
     from ..bag.reader import RecordingError
     from ..bag.recorder import recorded_counts
@@ -301,7 +310,7 @@ def _report_recording(path, label, states, progress):
         print('warning: ' + '; '.join(lacks + run.recording.recovery), file=sys.stderr)
     return {'path': str(path), 'report': str(report), 'messages': len(run.recording.messages),
             'states': len(run.snapshots), 'missing_states': missing, 'dropped': dropped,
-            'latency': run.answer_latency}
+            'latency': run.answer_latency}, run
 
 
 def _spin_until(executor, procs, condition, what, timeout=15.0, fail=True, tolerate=()):
