@@ -16,6 +16,7 @@ from ..bag.reader import RecordingError, open_recording
 from ..bag.recorder import recorded_counts
 from ..bag.writer import cdr_stamp_ns
 from ..core import controllers
+from ..core.params import comma_list
 from ..core.scenario import recorded_values, run_metrics
 from ..core.timing import RECORDED_LATENCY, latency_text, recorded_latency, timing_text
 from .report import metrics_table
@@ -185,8 +186,8 @@ def load_run(path, vehicle=None, label=None):
 def passive_to_the_end(plant):
     """The sentence's end naming the command topics still timed out at the plant's last status
     and when they went passive, from its ``passive`` and ``passive_since`` values; '' if none."""
-    topics = [t for t in str(plant.get('passive', 'none')).split(',') if t != 'none']
-    since = str(plant.get('passive_since', '')).split(',')
+    topics = [t for t in comma_list(str(plant.get('passive', ''))) if t != 'none']
+    since = comma_list(str(plant.get('passive_since', '')))
     if not topics or len(since) != len(topics):
         return ''
     return '; passive to the end on ' + ', '.join(f'`{t}` from t = {float(s):.3f} s'
