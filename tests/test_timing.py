@@ -45,6 +45,17 @@ def test_timing_text_of_ticks_with_one_missed_period():
     assert timing_text(period_stats([0.0], 0.001)) == 'real time: 1 ticks, too few for a rate'
 
 
+def test_spans_read_in_the_unit_that_fits_them():
+    """µs below 10 ms, ms below 1 s, s beyond: a starved run's latency of 1.9 s is not
+    '1900000 us'."""
+    from chassis_lab.core.timing import duration_text, latency_text
+    assert [duration_text(x) for x in (812.4, 9999.0, 10_000.0, 999_949.0, 1_912_345.0)] == \
+        ['812 us', '9999 us', '10.0 ms', '999.9 ms', '1.91 s']
+    slow = {**latency_summary([1.9] * 3), 'unanswered': 2}
+    assert latency_text(slow) == ('state -> command latency p50 1.90 s p99 1.90 s, '
+                                  '2 answers missing')
+
+
 def test_answer_times_count_late_answers_and_missing_ones():
     """Answers to a state are timed however many states later they come; the first per topic
     and state counts. Keeping two states per topic, topic b's answer to state 1 is given up when
@@ -105,3 +116,21 @@ def test_real_time_margins():
     recorded = {'latency': {'latency_p99_us': 900.0, 'unanswered': 0}}
     assert margins_held(dict(run, recording=recorded), 5.0, 1000) == (True, True)
     assert margins_held(dict(run, recording=recorded, latency_p99_us=1600.0), 5.0, 1000) == (True, False)
+
+
+@pytest.mark.parametrize('rt_priority', [0, 10])
+def test_timer_floor_ticks_an_empty_node_in_a_process_of_its_own(rt_priority):
+    """bench's floor beneath the real-time runs: 1 s at 200 Hz is 201 ticks, timed at about
+    that rate, under the scheduling asked for (SCHED_FIFO where this user may use it)."""
+    from chassis_lab.tools.bench import timer_floor
+    from chassis_lab.tools.graph import check_rt_priority
+    from chassis_lab.core.params import ParameterError
+    if rt_priority:
+        try:
+            check_rt_priority(rt_priority)
+        except ParameterError as e:
+            pytest.skip(str(e))
+    floor = timer_floor(200, 1.0, rt_priority=rt_priority)
+    assert floor['ticks'] == 201 and floor['target_hz'] == 200.0
+    assert 150.0 < floor['rate_hz'] < 205.0
+    assert floor['sched_fifo'] is bool(rt_priority)

@@ -107,13 +107,22 @@ def recorded_latency(states, answers):
     return out
 
 
+def duration_text(us):
+    """A span given in µs as a reader takes it in: µs up to 10 ms, ms up to 1 s, s beyond
+    (a starved run's latencies of seconds read badly as seven-digit µs)."""
+    if us < 1e4:
+        return f'{us:.0f} us'
+    return f'{us * 1e-3:.1f} ms' if us < 1e6 else f'{us * 1e-6:.2f} s'
+
+
 def timing_text(stats):
     """One line of a real-time run's :func:`period_stats` and :func:`latency_summary`."""
     if 'rate_hz' not in stats:
         return f"real time: {stats.get('ticks', 0)} ticks, too few for a rate"
     text = (f"real time: achieved {stats['rate_hz']:.1f} of {stats['target_hz']:g} Hz, jitter "
-            f"p50 {stats['jitter_p50_us']:.0f} us p99 {stats['jitter_p99_us']:.0f} us max "
-            f"{stats['jitter_max_us']:.0f} us, missed {stats['missed_periods']} periods")
+            f"p50 {duration_text(stats['jitter_p50_us'])} p99 "
+            f"{duration_text(stats['jitter_p99_us'])} max {duration_text(stats['jitter_max_us'])}, "
+            f"missed {stats['missed_periods']} periods")
     if 'latency_p99_us' in stats:
         text += '; ' + latency_text(stats)
     return text
@@ -124,7 +133,8 @@ def latency_text(stats, what='state -> command latency'):
     ``unanswered``), on one line."""
     if 'latency_p99_us' not in stats:
         return f"{what}: no answer timed, {stats.get('unanswered', 0)} answers missing"
-    return (f"{what} p50 {stats['latency_p50_us']:.0f} us p99 {stats['latency_p99_us']:.0f} us, "
+    return (f"{what} p50 {duration_text(stats['latency_p50_us'])} p99 "
+            f"{duration_text(stats['latency_p99_us'])}, "
             f"{stats.get('unanswered', 0)} answers missing")
 
 

@@ -12,8 +12,8 @@ import time
 from ..config import Scenario, config_dir
 from ..core.simulate import run
 from ..core.params import ParameterError
-from ..core.timing import RECORDED_LATENCY, latency_text
-from .graph import check_rt_priority, isolated_env, pick_domain_id
+from ..core.timing import RECORDED_LATENCY, duration_text, latency_text, period_stats
+from .graph import check_rt_priority, isolated_env, pick_domain_id, set_scheduling
 from .offline import offline_setup
 
 ROUND_TRIPS = 3000
@@ -153,6 +153,56 @@ def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=No
     return result
 
 
+def timer_floor(rate, duration, domain_id=None, rt_priority=0):
+    """:func:`~chassis_lab.core.timing.period_stats` of a node that does nothing but tick at
+    ``rate`` Hz for ``duration`` s, on the executor our nodes spin, in a process of its own under
+    SCHED_FIFO ``rt_priority`` (0: the normal scheduler), in ROS domain ``domain_id`` (None: a
+    free one).
+
+    The best timing any node can have on this machine at that rate: a graph's jitter and missed
+    periods are this floor plus what its work adds, as its speed is bounded by the round trip.
+    """
+    domain = (pick_domain_id(avoid=[os.environ.get('ROS_DOMAIN_ID', '')]) if domain_id is None
+              else domain_id)
+    proc = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.bench', 'ticker', str(rate),
+                             str(duration)], env=isolated_env(domain), stdout=subprocess.PIPE,
+                            stdin=subprocess.DEVNULL, text=True, start_new_session=True)
+    if rt_priority:     # at once: the interpreter has not started its threads yet
+        set_scheduling(proc.pid, rt_priority)
+    try:
+        out, _ = proc.communicate(timeout=duration + 60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    if proc.returncode:
+        raise RuntimeError(f'the empty timer at {rate} Hz ended with code {proc.returncode}')
+    return json.loads(out.splitlines()[-1])
+
+
+def ticker_main(rate, duration):
+    """The process of :func:`timer_floor`: prints the :func:`period_stats` of its ticks and
+    whether it ran under SCHED_FIFO (``sched_fifo``) as JSON."""
+    from rclpy.task import Future
+    from ..nodes.runtime import LeanNode, NodeEntry, run_nodes
+    period, ticks = 1.0 / rate, []
+
+    def ticker():
+        node = LeanNode('bench_ticker')
+        node.done = Future()
+
+        def tick():
+            ticks.append(time.perf_counter())
+            if len(ticks) > rate * duration:
+                node.done.set_result(0)
+        node.create_timer(period, tick)
+        node.close = lambda: print(json.dumps(dict(
+            period_stats(ticks, period), sched_fifo=os.sched_getscheduler(0) == os.SCHED_FIFO)),
+            flush=True)
+        return node
+    run_nodes([NodeEntry('bench_ticker', ticker, ())])
+
+
 def round_trip_rate(domain_id=None):
     """Round trips per second of a JointState between this process and an echo process, in ROS
     domain ``domain_id`` (None: a free one)."""
@@ -236,6 +286,11 @@ def _rt_priority(asked):
     return asked
 
 
+def _span(result, key):
+    """``result[key]`` (µs, 0 if absent) as :func:`~chassis_lab.core.timing.duration_text`."""
+    return duration_text(result.get(key, 0))
+
+
 def _say(text):
     print(text, file=sys.stderr, flush=True)
 
@@ -275,6 +330,8 @@ def main(args):
         _say(f'real-time plant at {rate} Hz, {args.duration:g} s ...')
         results[f'realtime_{rate}hz'] = graph_run(args.duration, 'realtime', rate,
                                                    domain_id=args.domain_id)
+    _say(f'an empty timer at 1 kHz, {args.duration:g} s, the floor beneath the real-time runs ...')
+    results['realtime_1000hz']['timer_floor'] = timer_floor(1000, args.duration, args.domain_id)
     _say(f'whole graph in real time at {WHOLE_REALTIME_HZ} Hz, recorded, {args.duration:g} s ...')
     results['whole_graph_realtime'] = graph_run(args.duration, 'realtime', WHOLE_REALTIME_HZ,
                                                 record=True, whole=True,
@@ -284,6 +341,9 @@ def main(args):
         results['whole_graph_realtime_1khz_rt'] = graph_run(
             args.duration, 'realtime', 1000, record=True, whole=True, domain_id=args.domain_id,
             compose=COMPOSED['whole'], rt_priority=fifo)
+        _say(f'an empty timer at 1 kHz under SCHED_FIFO {fifo} ...')
+        results['whole_graph_realtime_1khz_rt']['timer_floor'] = timer_floor(
+            1000, args.duration, args.domain_id, fifo)
         results['whole_graph_realtime_held'] = _highest_rate_held(
             results['whole_graph_realtime_1khz_rt'], args, fifo)
     results['rt_priority'] = fifo
@@ -339,24 +399,24 @@ def main(args):
     for rate in (500, 1000):
         r = results[f'realtime_{rate}hz']
         print(f"real time {rate:4d} Hz:  achieved {r.get('rate_hz', 0):7.1f} Hz, jitter p50 "
-              f"{r.get('jitter_p50_us', 0):6.0f} us p99 {r.get('jitter_p99_us', 0):6.0f} us max "
-              f"{r.get('jitter_max_us', 0):6.0f} us, missed {r.get('missed_periods', 0)} periods, "
+              f"{_span(r, 'jitter_p50_us')} p99 {_span(r, 'jitter_p99_us')} max "
+              f"{_span(r, 'jitter_max_us')}, missed {r.get('missed_periods', 0)} periods, "
               f"command timeouts {r.get('timeouts', 0)}")
         if rate == 1000:   # the ride graph
             _print_1khz_targets(r, args.duration)
         print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in r['cpu_percent'].items()))
     w = results['whole_graph_realtime']
     print(f"whole graph, real time {WHOLE_REALTIME_HZ} Hz, recorded: achieved {w.get('rate_hz', 0):.1f} Hz, "
-          f"jitter p99 {w.get('jitter_p99_us', 0):.0f} us, missed {w.get('missed_periods', 0)} periods, "
-          f"state -> command latency p50 {w.get('latency_p50_us', 0):.0f} us p99 "
-          f"{w.get('latency_p99_us', 0):.0f} us (targets at 1 kHz: p99 jitter 300 us, latency "
+          f"jitter p99 {_span(w, 'jitter_p99_us')}, missed {w.get('missed_periods', 0)} periods, "
+          f"state -> command latency p50 {_span(w, 'latency_p50_us')} p99 "
+          f"{_span(w, 'latency_p99_us')} (targets at 1 kHz: p99 jitter 300 us, latency "
           f"p99 1500 us)")
     print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in w['cpu_percent'].items()))
     if 'whole_graph_realtime_1khz_rt' in results:
         w = results['whole_graph_realtime_1khz_rt']
         print(f"whole graph, real time 1 kHz, recorded, composed ({_groups(COMPOSED['whole'])}), "
               f"SCHED_FIFO {results['rt_priority']}: achieved {w.get('rate_hz', 0):.1f} Hz, jitter "
-              f"p99 {w.get('jitter_p99_us', 0):.0f} us max {w.get('jitter_max_us', 0):.0f} us, "
+              f"p99 {_span(w, 'jitter_p99_us')} max {_span(w, 'jitter_max_us')}, "
               f"missed {w.get('missed_periods', 0)} periods, {w['recording']['missing_states']} "
               'states missing')
         _print_1khz_targets(w, args.duration)
@@ -365,11 +425,16 @@ def main(args):
         for rate, r in held['runs'].items():
             if rate != 1000:
                 print(f"  ... the same at {rate} Hz: achieved {r.get('rate_hz', 0):.1f} Hz, jitter p99 "
-                      f"{r.get('jitter_p99_us', 0):.0f} us, missed {r.get('missed_periods', 0)} periods")
+                      f"{_span(r, 'jitter_p99_us')}, missed {r.get('missed_periods', 0)} periods")
                 _print_1khz_targets(r, args.duration, rate)
         print('  highest rate the whole graph holds with the 1 kHz margins: ' +
               (f"{held['rate_hz']} Hz" if held['rate_hz'] else
                f"none of 1000, {', '.join(map(str, FALLBACK_HZ))} Hz"))
+        unheld = [rate for rate, r in held['runs'].items()
+                  if not margins_held(r['timer_floor'], args.duration, rate)[0]]
+        if unheld:
+            print('  an empty timer under the same scheduling does not hold the timing margins '
+                  f"here at {', '.join(map(str, unheld))} Hz: no graph can hold them there")
 
 
 def _highest_rate_held(first, args, fifo):
@@ -383,6 +448,7 @@ def _highest_rate_held(first, args, fifo):
             runs[rate] = graph_run(args.duration, 'realtime', rate, record=True, whole=True,
                                    domain_id=args.domain_id, compose=COMPOSED['whole'],
                                    rt_priority=fifo)
+            runs[rate]['timer_floor'] = timer_floor(rate, args.duration, args.domain_id, fifo)
         if all(margins_held(runs[rate], args.duration, rate)):
             return {'rate_hz': rate, 'runs': runs}
     return {'rate_hz': None, 'runs': runs}
@@ -410,6 +476,11 @@ def _print_1khz_targets(r, duration, rate=1000):
     timing, latency = margins_held(r, duration, rate)
     print(f"                     target p99 <= 300 us and < 0.1 % missed "
           f"({100 * missed:.2f} %): {'met' if timing else 'NOT met'}")
+    floor = r.get('timer_floor')
+    if floor is not None:
+        print(f"                     an empty timer at {rate} Hz, alone (the floor): jitter p99 "
+              f"{_span(floor, 'jitter_p99_us')}, missed {floor.get('missed_periods', 0)} "
+              f"periods: {'met' if margins_held(floor, duration, rate)[0] else 'NOT met'}")
     print("                     " + latency_text(
         r, 'state -> command latency at the plant (publishing a state to its loop taking the '
         'command)'))
@@ -420,5 +491,8 @@ def _print_1khz_targets(r, duration, rate=1000):
           f"{'met' if latency else 'NOT met'}")
 
 
-if __name__ == '__main__' and sys.argv[1:] == ['echo']:
-    echo_main()
+if __name__ == '__main__':
+    if sys.argv[1:] == ['echo']:
+        echo_main()
+    elif sys.argv[1:2] == ['ticker']:
+        ticker_main(int(sys.argv[2]), float(sys.argv[3]))

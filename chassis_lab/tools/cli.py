@@ -260,7 +260,8 @@ def build_parser():
         'plant times it and from the recording, an answer\'s receipt minus its state\'s '
         'sending; the target holds where both meet it); where that misses the 1 kHz '
         'margins, at 500, 250 and 100 Hz in turn until one holds them: the highest rate this '
-        'machine holds. Takes about four minutes (a minute more for each rate tried); keep the '
+        'machine holds. Beside each 1 kHz run and each rate tried, an empty timer alone at that '
+        'rate under the same scheduling: the floor no graph can get under. Takes about four minutes (a minute more for each rate tried); keep the '
         'machine otherwise idle.')
     bench.add_argument('--duration', type=checks.bench_duration, default=5.0,
                        help='simulated seconds per graph measurement (default 5)')
