@@ -433,8 +433,9 @@ def main(args):
         unheld = [rate for rate, r in held['runs'].items()
                   if not margins_held(r['timer_floor'], args.duration, rate)[0]]
         if unheld:
-            print('  an empty timer under the same scheduling does not hold the timing margins '
-                  f"here at {', '.join(map(str, unheld))} Hz: no graph can hold them there")
+            print('  an empty timer alone, under the same scheduling, missed the timing margins '
+                  f"too at {', '.join(map(str, unheld))} Hz: there the machine's own timing falls "
+                  "short, not only the graph")
 
 
 def _highest_rate_held(first, args, fifo):
