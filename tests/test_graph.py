@@ -200,7 +200,8 @@ def test_realtime_run_outlives_a_killed_controller_and_reports_passive_actuators
     report = (out / 'report.md').read_text()
     assert f"actuators passive at times**: at {info['plant']['timeouts']} ticks" in report
     assert f"the plant's own figures: real time: achieved {info['plant']['rate_hz']:.1f}" in report
-    assert f"passive to the end on `suspension/force_cmd` from t = {since:.3f} s" in report
+    assert (f"passive to the end on `suspension/force_cmd` from t = {since:.3f} s "
+            f"({100 * (6.0 - since) / 6.0:.0f} % of the run)") in report
     assert not processes_mentioning(str(out))
 
 

@@ -274,3 +274,16 @@ def test_controller_rerun_on_recording_answers_as_in_the_run(recorded, tmp_path)
     missing = sorted(set(t for t, _ in want) - set(t for t, _ in got))
     assert not missing, f'{len(got)} commands for {len(want)} replayed states; none for {missing[:20]}'
     assert got == want
+
+
+def test_passive_to_the_end_names_each_topic_with_its_share_of_the_run():
+    """The plant's comma-separated ``passive`` and ``passive_since`` values, read together: a
+    torque passive from 0.15 s of a 5 s run is passive for 97 % of it."""
+    from chassis_lab.tools.analysis import passive_to_the_end
+    plant = {'passive': 'dyc/torque_cmd,suspension/force_cmd',
+             'passive_since': '0.150000,4.000000'}
+    assert passive_to_the_end(plant, 5.0) == (
+        '; passive to the end on `dyc/torque_cmd` from t = 0.150 s (97 % of the run), '
+        '`suspension/force_cmd` from t = 4.000 s (20 % of the run)')
+    assert passive_to_the_end({'passive': 'none', 'passive_since': ''}, 5.0) == ''
+    assert passive_to_the_end({'passive': 'a,b', 'passive_since': '1.0'}, 5.0) == ''

@@ -183,15 +183,17 @@ def load_run(path, vehicle=None, label=None):
     return RecordedRun(label or label_of(path), rec, recorded_vehicle, plant, snapshots)
 
 
-def passive_to_the_end(plant):
-    """The sentence's end naming the command topics still timed out at the plant's last status
-    and when they went passive, from its ``passive`` and ``passive_since`` values; '' if none."""
+def passive_to_the_end(plant, duration):
+    """The sentence's end naming the command topics still timed out at the plant's last status,
+    when they went passive and what share of the run of ``duration`` s that is, from its
+    ``passive`` and ``passive_since`` values; '' if none."""
     topics = [t for t in comma_list(str(plant.get('passive', ''))) if t != 'none']
-    since = comma_list(str(plant.get('passive_since', '')))
+    since = [float(s) for s in comma_list(str(plant.get('passive_since', '')))]
     if not topics or len(since) != len(topics):
         return ''
-    return '; passive to the end on ' + ', '.join(f'`{t}` from t = {float(s):.3f} s'
-                                                   for t, s in zip(topics, since))
+    return '; passive to the end on ' + ', '.join(
+        f'`{t}` from t = {s:.3f} s ({100 * max(duration - s, 0.0) / duration:.0f} % of the run)'
+        for t, s in zip(topics, since))
 
 
 def recording_summary(run):
@@ -236,7 +238,7 @@ def recording_summary(run):
         lines.append(f"- **actuators passive at times**: at {plant['timeouts']} ticks a command "
                      "topic had no command newer than `command_timeout` (counted per topic); the "
                      "metrics are those of a car partly without its controllers" +
-                     passive_to_the_end(plant))
+                     passive_to_the_end(plant, recorded_values(run.plant)['duration']))
     if run.answer_latency is not None:
         lines.append(f'- {RECORDED_LATENCY}: ' + '; '.join(
                          latency_text(stats, f'`{topic}`' if topic != 'all' else 'all answers')
