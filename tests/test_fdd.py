@@ -305,3 +305,25 @@ def test_the_observer_of_a_run_takes_the_drivers_brake_from_the_state():
     # the yaw controller's command alone: the demand without the brake the state says it had
     commanded = [d + snap.brake for d, snap in zip(demands, snaps)]
     assert fdd.diagnose(monitor, snaps, commanded)[-1].failed == hm.WHEELS
+
+
+
+@pytest.mark.parametrize('band,threshold', [((0.25, 10.0), 0.3), ((1.0, 1.0), 0.05)])
+def test_an_outage_is_visible_only_above_the_threshold_over_the_low_band(band, threshold):
+    """An outage's residual −c leaves the band [(ε_lo − 1) c − J, (ε_hi − 1) c + J] (c > 0; the
+    mirror for c < 0) exactly where ε_lo |c| > J. A healthy wheel whose commands never got
+    there is OK only as far as seen; an alarmed one is failed whatever its commands."""
+    settings = fdd.FddSettings.from_values({'fdd.band_low': band[0], 'fdd.band_high': band[1],
+                                            'fdd.threshold': threshold})
+    monitor = fdd.WheelFdd(hm.THESIS_HANDLING, dt=1e-3, settings=settings)
+    edge = threshold / band[0]
+    assert monitor.outage_visible(np.array([0.0, 0.99 * edge, -1.01 * edge, 1.01 * edge])).tolist() \
+        == [False, False, True, True]
+    v = 20.0
+    meas = fdd.Measurements(0, np.full(4, v / hm.THESIS_HANDLING.R_w), v, 0.0, 0.0, 0.0, np.ones(4))
+    verdict = dataclasses.replace(monitor.update(meas, None), alarm=(False, False, False, True),
+                                  since=(None, None, None, 7 * MS))
+    messages = [m for _, _, m, _ in fdd.wheel_statuses(verdict, (True, False, False, False))]
+    assert messages == ['torque actuator OK', fdd.UNTESTED, fdd.UNTESTED,
+                        'torque actuator failed since 0.007 s']
+    assert [m for _, _, m, _ in fdd.wheel_statuses(verdict)][:3] == ['torque actuator OK'] * 3

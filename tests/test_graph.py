@@ -482,6 +482,44 @@ def test_fdd_node_waits_for_late_commands_in_lockstep(tmp_path):
     assert max(abs(e.residual).max() for e in expected) > 0.5            # the outage is in view
 
 
+def test_fdd_node_says_an_actuator_no_command_has_tested_is_ok_only_as_far_as_seen(tmp_path):
+    """fdd_node on real topics: ten states answered with no torque leave every wheel 'OK as far
+    as seen'; 400 N·m on fl, which an outage of it would show at once (c ≈ h T / I_w ≫ J),
+    makes fl 'torque actuator OK' (the residual's persistence is not reached in 5 states) and
+    leaves the others as they were."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from chassis_lab.core.fdd import UNTESTED
+    from chassis_lab.tools.launcher import graph_parameters
+    encoded, snaps = _dlc_snaps(15)
+    scenario = Scenario(DLC_OUTAGE, ['duration=0.1'])
+    sections = {'fdd_node': graph_parameters(scenario, ['rsmc'], 'lockstep')['fdd_node']}
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    with graph_node('fdd_tester') as (node, ex), node_processes(tmp_path, sections) as (procs, params):
+        last = {}
+
+        def on_diagnostics(msg):
+            last.update({s.name: s.message for s in msg.status})
+        diagnostics = node.create_subscription(DiagnosticArray, 'diagnostics', on_diagnostics, 10)
+        states = node.create_publisher(JointState, 'vehicle/state', qos)
+        torques = node.create_publisher(JointState, 'dyc/torque_cmd', qos)
+        procs.start('fdd_node', [params])
+        assert spin_until(ex, lambda: states.get_subscription_count()
+                          and torques.get_subscription_count()
+                          and diagnostics.get_publisher_count(), 20)
+        def feed(ks, torque):
+            for k in ks:
+                states.publish(encoded[k])
+                torques.publish(mu.encode_corner_command(snaps[k].stamp_ns, torque))
+        feed(range(10), np.zeros(4))
+        wheels = [f'fdd_node/{w}' for w in ('fl', 'fr', 'rl', 'rr')]
+        assert spin_until(ex, lambda: len(last) == 4, 10), last
+        spin_until(ex, lambda: False, 0.5)
+        assert [last[w] for w in wheels] == [UNTESTED] * 4
+        feed(range(10, 15), np.array([400.0, 0.0, 0.0, 0.0]))
+        assert spin_until(ex, lambda: last['fdd_node/fl'] == 'torque actuator OK', 10), last
+        assert [last[w] for w in wheels[1:]] == [UNTESTED] * 3
+
+
 def _lockstep_peer(tmp_path, node_name, controllers, ins, out, steps):
     """Start ``node_name`` (lockstep parameters of DLC_OUTAGE with ``controllers``) against a test
     node that publishes on ``ins`` and subscribes to ``out``; run ``steps(publish, answers,

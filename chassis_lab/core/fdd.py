@@ -259,6 +259,13 @@ class WheelFdd:
         a, b = (s.band_low - 1.0) * scale, (s.band_high - 1.0) * scale
         return np.minimum(a, b) - s.threshold, np.maximum(a, b) + s.threshold
 
+    def outage_visible(self, scale):
+        """Per wheel: whether an outage would leave the healthy band at command scale ``scale``
+        (its residual −c outside :meth:`band`), i.e. whether the command is large enough for the
+        FDD to see the actuator fail: ε_lo |c| > J where ε_lo ≤ 1."""
+        lower, upper = self.band(scale)
+        return (-scale < lower) | (-scale > upper)
+
     def update(self, meas, commanded_torque):
         """The :class:`Verdict` at ``meas``, given the torque commanded (4, N·m) over the step
         that ended there (ignored at the first measurement; None allowed there). A measurement
@@ -441,9 +448,15 @@ def build_fdd(values, vehicle, dt=1e-3):
     return FddObserver(monitor)
 
 
-def wheel_statuses(verdict):
+#: a healthy wheel's message while no command so far was large enough for its outage to show
+UNTESTED = 'torque actuator OK as far as seen: no command yet large enough for an outage to show'
+
+
+def wheel_statuses(verdict, tested=(True,) * 4):
     """[(wheel, failed, message, values)] of a verdict for diagnostics (a failed actuator is an
-    ERROR status): the residual, the stamp it alarmed at and the effectiveness estimate."""
+    ERROR status): the residual, the stamp it alarmed at and the effectiveness estimate.
+    ``tested``: per wheel, whether any command so far was large enough for an outage to show
+    (:meth:`WheelFdd.outage_visible`); a healthy wheel that was not says so (:data:`UNTESTED`)."""
     out = []
     for i, wheel in enumerate(hm.WHEELS):
         alarm = verdict.alarm[i]
@@ -453,6 +466,6 @@ def wheel_statuses(verdict):
                   'since': '-' if since is None else f'{since * 1e-9:.3f}',
                   'effectiveness': '-' if eps is None else f'{eps:.3f}'}
         message = (f'torque actuator failed since {since * 1e-9:.3f} s' if alarm
-                   else 'torque actuator OK')
+                   else 'torque actuator OK' if tested[i] else UNTESTED)
         out.append((wheel, bool(alarm), message, values))
     return out

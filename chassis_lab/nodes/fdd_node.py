@@ -1,10 +1,12 @@
 """fdd_node: fault detection and diagnosis of the wheel-torque actuators. Answers every
 vehicle/state with its verdicts on fdd/faults (residual, effectiveness, alarm per wheel) from
 the torque commanded on dyc/torque_cmd, and reports each actuator on diagnostics (OK / ERROR,
-residual, since when) at its diagnostics rate and at once when a verdict changes."""
+residual, since when; an OK that no command large enough for an outage to show has tested says
+so) at its diagnostics rate and at once when a verdict changes."""
 from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -36,6 +38,7 @@ class FddNode(LeanNode):
         self.previous = None            # stamp of the last state answered
         self.answers = Answers(self.pub)   # a re-sent state gets the same answers again
         self.alarms = None
+        self.tested = np.zeros(4, dtype=bool)   # per wheel: a command its outage would show in
         self.dropped = 0
         self.create_subscription(JointState, 'vehicle/state', self.on_state, QOS, raw=True)
         self.create_subscription(JointState, TORQUE_TOPIC, self.on_command, QOS, raw=True)
@@ -81,15 +84,16 @@ class FddNode(LeanNode):
             self.previous = snap.stamp_ns
             self.commands = {k: v for k, v in self.commands.items() if k >= snap.stamp_ns}
             self.answers.publish(snap.stamp_ns, mu.faults_msg(verdict, cdr=True))
-            changed = verdict.alarm != self.alarms
-            self.alarms = verdict.alarm
+            tested = self.tested | self.observer.fdd.outage_visible(verdict.scale)
+            changed = verdict.alarm != self.alarms or (tested != self.tested).any()
+            self.alarms, self.tested = verdict.alarm, tested
             if self.diag_schedule.due(snap.stamp_ns) or changed:
                 self.publish_diagnostics(verdict)
 
     def publish_diagnostics(self, verdict):
         array = DiagnosticArray()
         array.header.stamp = mu.ns_to_time(verdict.stamp_ns)
-        for name, failed, message, values in wheel_statuses(verdict):
+        for name, failed, message, values in wheel_statuses(verdict, self.tested):
             level = mu.LEVEL_ERROR if failed else mu.LEVEL_OK
             array.status.append(mu.diagnostics_msg(verdict.stamp_ns, f'{FDD_NODE}/{name}', level,
                                                    message, values).status[0])
