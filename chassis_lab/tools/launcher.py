@@ -154,7 +154,7 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
             raise RunError(f'observed {len(snapshots)} of {published} states on vehicle/state')
         if record:   # let the recorder take the last states before it is stopped
             _spin_until(executor, procs,
-                        lambda: observer.recorder_received('/vehicle/state') >= observer.received,
+                        lambda: observer.recorder_accounted('/vehicle/state') >= observer.received,
                         'the recorder to receive every state', timeout=5.0, fail=False,
                         tolerate=exited)
     finally:

@@ -38,9 +38,12 @@ class StateObserver(LeanNode):
             if status.name == RECORDER_NODE:
                 self.recorder_counts = mu.status_values(status)
 
-    def recorder_received(self, topic):
-        """Messages the recorder says it has received on ``topic`` (0 before it says)."""
-        return self.recorder_counts.get(f'{topic} received', 0)
+    def recorder_accounted(self, topic):
+        """Messages the recorder says it has received on ``topic`` or the middleware told it
+        were lost there (0 before it says): the lost ones never come, so a wait for them would
+        be a wait for nothing."""
+        counts = self.recorder_counts
+        return counts.get(f'{topic} received', 0) + counts.get(f'{topic} lost', 0)
 
     def subscribes(self, node_name, topic):
         """True once ``node_name`` has a subscription on ``topic`` in the graph."""
