@@ -1,4 +1,5 @@
 """Simulation-time schedules of the nodes' periodic messages."""
+import numpy as np
 import pytest
 
 from chassis_lab.core.timing import (AnswerTimes, SimTimeSchedule, latency_summary,
@@ -40,17 +41,27 @@ def test_timing_text_of_ticks_with_one_missed_period():
     1 ms (p50 0, p99 by linear interpolation 0.98 ms), one missed period; answers 0.5 ms late."""
     stats = {**period_stats([0.0, 0.001, 0.002, 0.004], 0.001), **latency_summary([0.0005] * 3)}
     assert timing_text(stats) == ('real time: achieved 750.0 of 1000 Hz, jitter p50 0 us p99 '
-                                  '980 us max 1000 us, missed 1 periods; state -> command '
+                                  '980 us max 1.00 ms, missed 1 period; state -> command '
                                   'latency p50 500 us p99 500 us, 0 answers missing')
     assert timing_text(period_stats([0.0], 0.001)) == 'real time: 1 ticks, too few for a rate'
 
 
+@pytest.mark.parametrize('ticks_ms,missed', [
+    ([0, 1.6, 2, 3], 0),        # a tick 0.6 periods late, the next on the schedule: none missed
+    ([0, 1, 3, 4], 1),          # the tick of 2 ms skipped
+    ([0, 1, 4], 2),
+    ([0, 2.5, 3], 1),           # [1, 2) ms had no tick, [2, 3) had the late one
+    ([0, 0.9, 2, 3.1, 4], 0)])
+def test_missed_periods_are_the_ticks_missing_from_the_span(ticks_ms, missed):
+    assert period_stats(np.array(ticks_ms) * 1e-3, 1e-3)['missed_periods'] == missed
+
+
 def test_spans_read_in_the_unit_that_fits_them():
-    """µs below 10 ms, ms below 1 s, s beyond: a starved run's latency of 1.9 s is not
+    """µs below 1 ms, ms below 1 s, s beyond: a starved run's latency of 1.9 s is not
     '1900000 us'."""
     from chassis_lab.core.timing import duration_text, latency_text
-    assert [duration_text(x) for x in (812.4, 9999.0, 10_000.0, 999_949.0, 1_912_345.0)] == \
-        ['812 us', '9999 us', '10.0 ms', '999.9 ms', '1.91 s']
+    assert [duration_text(x) for x in (812.4, 1442.0, 9_994.0, 13_481.0, 999_949.0, 1_912_345.0)] \
+        == ['812 us', '1.44 ms', '9.99 ms', '13.5 ms', '999.9 ms', '1.91 s']
     slow = {**latency_summary([1.9] * 3), 'unanswered': 2}
     assert latency_text(slow) == ('state -> command latency p50 1.90 s p99 1.90 s, '
                                   '2 answers missing')
@@ -119,10 +130,10 @@ def test_real_time_margins():
 
 
 @pytest.mark.parametrize('rt_priority', [0, 10])
-def test_timer_floor_ticks_an_empty_node_in_a_process_of_its_own(rt_priority):
-    """bench's floor beneath the real-time runs: 1 s at 200 Hz is 201 ticks, timed at about
-    that rate, under the scheduling asked for (SCHED_FIFO where this user may use it)."""
-    from chassis_lab.tools.bench import timer_floor
+def test_empty_timer_ticks_a_node_in_a_process_of_its_own(rt_priority):
+    """bench's empty timer: 1 s at 200 Hz is 201 ticks, timed at about that rate, under the
+    scheduling asked for (SCHED_FIFO where this user may use it)."""
+    from chassis_lab.tools.bench import empty_timer
     from chassis_lab.tools.graph import check_rt_priority
     from chassis_lab.core.params import ParameterError
     if rt_priority:
@@ -130,7 +141,24 @@ def test_timer_floor_ticks_an_empty_node_in_a_process_of_its_own(rt_priority):
             check_rt_priority(rt_priority)
         except ParameterError as e:
             pytest.skip(str(e))
-    floor = timer_floor(200, 1.0, rt_priority=rt_priority)
-    assert floor['ticks'] == 201 and floor['target_hz'] == 200.0
-    assert 150.0 < floor['rate_hz'] < 205.0
-    assert floor['sched_fifo'] is bool(rt_priority)
+    timer = empty_timer(200, 1.0, rt_priority=rt_priority)
+    assert timer['ticks'] == 201 and timer['target_hz'] == 200.0
+    assert 150.0 < timer['rate_hz'] < 205.0
+    assert timer['sched_fifo'] is bool(rt_priority)
+
+
+def test_the_machine_falls_short_only_where_every_empty_timer_run_missed_too():
+    """A rate counts against the machine only where the graph missed the timing margins and
+    no run of the empty timer held them (5 s at 500 Hz: p99 <= 300 us and at most 2 missed)."""
+    from chassis_lab.tools.bench import empty_timer_text, machine_short_of
+    good, bad = {'jitter_p99_us': 120.0, 'missed_periods': 1}, {'jitter_p99_us': 900.0, 'missed_periods': 0}
+    def timer(*runs):
+        return {'rate': 500, 'rt_priority': 10, 'runs': list(runs)}
+    runs = {1000: dict(bad, empty_timer=timer(bad, bad)),    # 1 kHz: both missed
+            500: dict(bad, empty_timer=timer(bad, good)),    # one timer run held
+            250: dict(good, empty_timer=timer(bad, bad)),    # the graph held
+            100: dict(bad)}                                  # no timer measured
+    assert machine_short_of(runs, 5.0) == [1000]
+    assert empty_timer_text(timer(bad, good, dict(good, missed_periods=3)), 5.0) == (
+        'an empty timer alone at 500 Hz (SCHED_FIFO 10), 3 runs of 5 s: jitter p99 120 us–900 us, '
+        'missed 0–3 periods: the timing margins held in 1 of 3')

@@ -5,8 +5,11 @@ import numpy as np
 def period_stats(tick_times, period):
     """Achieved rate, period jitter and missed periods of ticks at ``tick_times`` (s).
 
-    Jitter is |interval − period|; a missed period is one in which no tick happened (an
-    interval of about 2·period counts one).
+    Jitter is |interval − period|. A missed period is one in which no tick happened: an rclpy
+    timer keeps its phase (a late tick is followed by one on the schedule; the calls it fell
+    behind by are skipped), so the ticks missing from the span are round(span / period) + 1
+    less the ticks there were. (Until 2026-12-21 each interval counted round(interval /
+    period) − 1, which also counts a tick more than half a period late, its period not missed.)
     """
     t = np.asarray(tick_times, dtype=float)
     if t.size < 2:
@@ -18,7 +21,7 @@ def period_stats(tick_times, period):
         'rate_hz': float((t.size - 1) / (t[-1] - t[0])),
         'target_hz': 1.0 / period,
         **_spread_us(jitter, 'jitter'),
-        'missed_periods': int(np.sum(np.maximum(np.round(intervals / period) - 1, 0))),
+        'missed_periods': max(int(round((t[-1] - t[0]) / period)) + 1 - int(t.size), 0),
     }
 
 
@@ -108,11 +111,19 @@ def recorded_latency(states, answers):
 
 
 def duration_text(us):
-    """A span given in µs as a reader takes it in: µs up to 10 ms, ms up to 1 s, s beyond
+    """A span given in µs as a reader takes it in: µs below 1 ms, ms below 1 s, s beyond
     (a starved run's latencies of seconds read badly as seven-digit µs)."""
-    if us < 1e4:
+    if us < 1e3:
         return f'{us:.0f} us'
-    return f'{us * 1e-3:.1f} ms' if us < 1e6 else f'{us * 1e-6:.2f} s'
+    if us < 1e6:
+        ms = us * 1e-3
+        return f'{ms:.2f} ms' if ms < 10.0 else f'{ms:.1f} ms'
+    return f'{us * 1e-6:.2f} s'
+
+
+def plural(n, word):
+    """``n`` and ``word``, with an s unless ``n`` is 1."""
+    return f"{n} {word}{'' if n == 1 else 's'}"
 
 
 def timing_text(stats):
@@ -122,7 +133,7 @@ def timing_text(stats):
     text = (f"real time: achieved {stats['rate_hz']:.1f} of {stats['target_hz']:g} Hz, jitter "
             f"p50 {duration_text(stats['jitter_p50_us'])} p99 "
             f"{duration_text(stats['jitter_p99_us'])} max {duration_text(stats['jitter_max_us'])}, "
-            f"missed {stats['missed_periods']} periods")
+            f"missed {plural(stats['missed_periods'], 'period')}")
     if 'latency_p99_us' in stats:
         text += '; ' + latency_text(stats)
     return text

@@ -12,7 +12,7 @@ import time
 from ..config import Scenario, config_dir
 from ..core.simulate import run
 from ..core.params import ParameterError
-from ..core.timing import RECORDED_LATENCY, duration_text, latency_text, period_stats
+from ..core.timing import RECORDED_LATENCY, duration_text, latency_text, period_stats, plural
 from .graph import check_rt_priority, isolated_env, pick_domain_id, set_scheduling
 from .offline import offline_setup
 
@@ -47,6 +47,8 @@ WHOLE_REALTIME_HZ = 200
 #: the rates tried, in turn, when the whole graph composed under SCHED_FIFO does not hold 1 kHz
 #: with its margins: the first that holds them is the highest this machine holds
 FALLBACK_HZ = (500, 250, 100)
+#: runs of an empty timer beside a real-time graph run (one run of 5 s varies 2-5x here)
+EMPTY_TIMER_RUNS = 3
 #: the real-time margins at 1 kHz: p99 period jitter (us), share of periods missed, state ->
 #: answer latency p99 (us) with no answer missing
 JITTER_P99_US, MISSED_SHARE, LATENCY_P99_US = 300.0, 1e-3, 1500.0
@@ -153,23 +155,24 @@ def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=No
     return result
 
 
-def timer_floor(rate, duration, domain_id=None, rt_priority=0):
+def empty_timer(rate, duration, domain_id=None, rt_priority=0):
     """:func:`~chassis_lab.core.timing.period_stats` of a node that does nothing but tick at
     ``rate`` Hz for ``duration`` s, on the executor our nodes spin, in a process of its own under
     SCHED_FIFO ``rt_priority`` (0: the normal scheduler), in ROS domain ``domain_id`` (None: a
-    free one).
+    free one); ``sched_fifo``: whether it ran under SCHED_FIFO.
 
-    The best timing any node can have on this machine at that rate: a graph's jitter and missed
-    periods are this floor plus what its work adds, as its speed is bounded by the round trip.
+    What the machine's own timing gives a node with no work at that rate, around the time of a
+    graph's run: beside the graph's figures it tells the machine's share of the jitter from the
+    graph's. One 5 s run of it varies 2–5× from the next here (:func:`empty_timer_runs`).
     """
     domain = (pick_domain_id(avoid=[os.environ.get('ROS_DOMAIN_ID', '')]) if domain_id is None
               else domain_id)
     proc = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.bench', 'ticker', str(rate),
                              str(duration)], env=isolated_env(domain), stdout=subprocess.PIPE,
                             stdin=subprocess.DEVNULL, text=True, start_new_session=True)
-    if rt_priority:     # at once: the interpreter has not started its threads yet
-        set_scheduling(proc.pid, rt_priority)
     try:
+        if rt_priority:     # at once: the interpreter has not started its threads yet
+            set_scheduling(proc.pid, rt_priority)
         out, _ = proc.communicate(timeout=duration + 60)
     finally:
         if proc.poll() is None:
@@ -180,8 +183,30 @@ def timer_floor(rate, duration, domain_id=None, rt_priority=0):
     return json.loads(out.splitlines()[-1])
 
 
+def empty_timer_runs(rate, duration, domain_id=None, rt_priority=0, runs=None):
+    """:func:`empty_timer` ``runs`` times (default :data:`EMPTY_TIMER_RUNS`), one after the
+    other: {'rate': rate, 'rt_priority': rt_priority, 'runs': [their stats]}."""
+    return {'rate': rate, 'rt_priority': rt_priority,
+            'runs': [empty_timer(rate, duration, domain_id, rt_priority)
+                     for _ in range(runs or EMPTY_TIMER_RUNS)]}
+
+
+def empty_timer_text(timer, duration):
+    """One line of :func:`empty_timer_runs`: the range of their p99 jitter and missed periods
+    and in how many the timing margins held."""
+    runs, rate = timer['runs'], timer['rate']
+    p99 = [r.get('jitter_p99_us', 0.0) for r in runs]
+    missed = [r.get('missed_periods', 0) for r in runs]
+    held = sum(margins_held(r, duration, rate)[0] for r in runs)
+    how = f"SCHED_FIFO {timer['rt_priority']}" if timer['rt_priority'] else 'normal scheduler'
+    return (f"an empty timer alone at {rate} Hz ({how}), {len(runs)} runs of {duration:g} s: "
+            f"jitter p99 {duration_text(min(p99))}–{duration_text(max(p99))}, missed "
+            f"{min(missed)}–{max(missed)} periods: the timing margins held in {held} of "
+            f"{len(runs)}")
+
+
 def ticker_main(rate, duration):
-    """The process of :func:`timer_floor`: prints the :func:`period_stats` of its ticks and
+    """The process of :func:`empty_timer`: prints the :func:`period_stats` of its ticks and
     whether it ran under SCHED_FIFO (``sched_fifo``) as JSON."""
     from rclpy.task import Future
     from ..nodes.runtime import LeanNode, NodeEntry, run_nodes
@@ -330,8 +355,9 @@ def main(args):
         _say(f'real-time plant at {rate} Hz, {args.duration:g} s ...')
         results[f'realtime_{rate}hz'] = graph_run(args.duration, 'realtime', rate,
                                                    domain_id=args.domain_id)
-    _say(f'an empty timer at 1 kHz, {args.duration:g} s, the floor beneath the real-time runs ...')
-    results['realtime_1000hz']['timer_floor'] = timer_floor(1000, args.duration, args.domain_id)
+    _say(f'an empty timer alone at 1 kHz, {EMPTY_TIMER_RUNS} times ...')
+    results['realtime_1000hz']['empty_timer'] = empty_timer_runs(1000, args.duration,
+                                                                 args.domain_id)
     _say(f'whole graph in real time at {WHOLE_REALTIME_HZ} Hz, recorded, {args.duration:g} s ...')
     results['whole_graph_realtime'] = graph_run(args.duration, 'realtime', WHOLE_REALTIME_HZ,
                                                 record=True, whole=True,
@@ -341,8 +367,8 @@ def main(args):
         results['whole_graph_realtime_1khz_rt'] = graph_run(
             args.duration, 'realtime', 1000, record=True, whole=True, domain_id=args.domain_id,
             compose=COMPOSED['whole'], rt_priority=fifo)
-        _say(f'an empty timer at 1 kHz under SCHED_FIFO {fifo} ...')
-        results['whole_graph_realtime_1khz_rt']['timer_floor'] = timer_floor(
+        _say(f'an empty timer alone at 1 kHz under SCHED_FIFO {fifo}, {EMPTY_TIMER_RUNS} times ...')
+        results['whole_graph_realtime_1khz_rt']['empty_timer'] = empty_timer_runs(
             1000, args.duration, args.domain_id, fifo)
         results['whole_graph_realtime_held'] = _highest_rate_held(
             results['whole_graph_realtime_1khz_rt'], args, fifo)
@@ -400,14 +426,14 @@ def main(args):
         r = results[f'realtime_{rate}hz']
         print(f"real time {rate:4d} Hz:  achieved {r.get('rate_hz', 0):7.1f} Hz, jitter p50 "
               f"{_span(r, 'jitter_p50_us')} p99 {_span(r, 'jitter_p99_us')} max "
-              f"{_span(r, 'jitter_max_us')}, missed {r.get('missed_periods', 0)} periods, "
+              f"{_span(r, 'jitter_max_us')}, missed {plural(r.get('missed_periods', 0), 'period')}, "
               f"command timeouts {r.get('timeouts', 0)}")
         if rate == 1000:   # the ride graph
             _print_1khz_targets(r, args.duration)
         print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in r['cpu_percent'].items()))
     w = results['whole_graph_realtime']
     print(f"whole graph, real time {WHOLE_REALTIME_HZ} Hz, recorded: achieved {w.get('rate_hz', 0):.1f} Hz, "
-          f"jitter p99 {_span(w, 'jitter_p99_us')}, missed {w.get('missed_periods', 0)} periods, "
+          f"jitter p99 {_span(w, 'jitter_p99_us')}, missed {plural(w.get('missed_periods', 0), 'period')}, "
           f"state -> command latency p50 {_span(w, 'latency_p50_us')} p99 "
           f"{_span(w, 'latency_p99_us')} (targets at 1 kHz: p99 jitter 300 us, latency "
           f"p99 1500 us)")
@@ -417,7 +443,7 @@ def main(args):
         print(f"whole graph, real time 1 kHz, recorded, composed ({_groups(COMPOSED['whole'])}), "
               f"SCHED_FIFO {results['rt_priority']}: achieved {w.get('rate_hz', 0):.1f} Hz, jitter "
               f"p99 {_span(w, 'jitter_p99_us')} max {_span(w, 'jitter_max_us')}, "
-              f"missed {w.get('missed_periods', 0)} periods, {w['recording']['missing_states']} "
+              f"missed {plural(w.get('missed_periods', 0), 'period')}, {w['recording']['missing_states']} "
               'states missing')
         _print_1khz_targets(w, args.duration)
         print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in w['cpu_percent'].items()))
@@ -425,17 +451,16 @@ def main(args):
         for rate, r in held['runs'].items():
             if rate != 1000:
                 print(f"  ... the same at {rate} Hz: achieved {r.get('rate_hz', 0):.1f} Hz, jitter p99 "
-                      f"{_span(r, 'jitter_p99_us')}, missed {r.get('missed_periods', 0)} periods")
+                      f"{_span(r, 'jitter_p99_us')}, missed {plural(r.get('missed_periods', 0), 'period')}")
                 _print_1khz_targets(r, args.duration, rate)
         print('  highest rate the whole graph holds with the 1 kHz margins: ' +
               (f"{held['rate_hz']} Hz" if held['rate_hz'] else
                f"none of 1000, {', '.join(map(str, FALLBACK_HZ))} Hz"))
-        unheld = [rate for rate, r in held['runs'].items()
-                  if not margins_held(r['timer_floor'], args.duration, rate)[0]]
-        if unheld:
-            print('  an empty timer alone, under the same scheduling, missed the timing margins '
-                  f"too at {', '.join(map(str, unheld))} Hz: there the machine's own timing falls "
-                  "short, not only the graph")
+        short = machine_short_of(held['runs'], args.duration)
+        if short:
+            print(f"  at {', '.join(map(str, short))} Hz an empty timer alone missed the timing "
+                  "margins in every run too: there this machine's own timing falls short, "
+                  "whatever the graph does")
 
 
 def _highest_rate_held(first, args, fifo):
@@ -449,10 +474,19 @@ def _highest_rate_held(first, args, fifo):
             runs[rate] = graph_run(args.duration, 'realtime', rate, record=True, whole=True,
                                    domain_id=args.domain_id, compose=COMPOSED['whole'],
                                    rt_priority=fifo)
-            runs[rate]['timer_floor'] = timer_floor(rate, args.duration, args.domain_id, fifo)
+            runs[rate]['empty_timer'] = empty_timer_runs(rate, args.duration, args.domain_id,
+                                                         fifo)
         if all(margins_held(runs[rate], args.duration, rate)):
             return {'rate_hz': rate, 'runs': runs}
     return {'rate_hz': None, 'runs': runs}
+
+
+def machine_short_of(runs, duration):
+    """The rates of ``runs`` ({rate: graph run with its ``empty_timer``}) whose graph missed the
+    timing margins where an empty timer alone missed them in every one of its runs too."""
+    return [rate for rate, r in runs.items()
+            if not margins_held(r, duration, rate)[0] and 'empty_timer' in r
+            and not any(margins_held(t, duration, rate)[0] for t in r['empty_timer']['runs'])]
 
 
 def margins_held(r, duration, rate):
@@ -477,11 +511,8 @@ def _print_1khz_targets(r, duration, rate=1000):
     timing, latency = margins_held(r, duration, rate)
     print(f"                     target p99 <= 300 us and < 0.1 % missed "
           f"({100 * missed:.2f} %): {'met' if timing else 'NOT met'}")
-    floor = r.get('timer_floor')
-    if floor is not None:
-        print(f"                     an empty timer at {rate} Hz, alone (the floor): jitter p99 "
-              f"{_span(floor, 'jitter_p99_us')}, missed {floor.get('missed_periods', 0)} "
-              f"periods: {'met' if margins_held(floor, duration, rate)[0] else 'NOT met'}")
+    if 'empty_timer' in r:
+        print('                     ' + empty_timer_text(r['empty_timer'], duration))
     print("                     " + latency_text(
         r, 'state -> command latency at the plant (publishing a state to its loop taking the '
         'command)'))

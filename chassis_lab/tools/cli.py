@@ -261,7 +261,11 @@ def build_parser():
         'sending; the target holds where both meet it); where that misses the 1 kHz '
         'margins, at 500, 250 and 100 Hz in turn until one holds them: the highest rate this '
         'machine holds. Beside each 1 kHz run and each rate tried, an empty timer alone at that '
-        'rate under the same scheduling: the floor no graph can get under. Takes about four minutes (a minute more for each rate tried); keep the '
+        'rate under the same scheduling, three times: what the machine\'s own timing gives a '
+        'node with no work then; a rate the graph misses where every one of those runs missed '
+        'too is named as one where the machine falls short. Takes about six minutes at the '
+        'machine\'s normal speed (a minute more for each rate tried; up to 12 on a slow day); '
+        'keep the '
         'machine otherwise idle.')
     bench.add_argument('--duration', type=checks.bench_duration, default=5.0,
                        help='simulated seconds per graph measurement (default 5)')
