@@ -285,5 +285,5 @@ def test_passive_to_the_end_names_each_topic_with_its_share_of_the_run():
     assert passive_to_the_end(plant, 5.0) == (
         '; passive to the end on `dyc/torque_cmd` from t = 0.150 s (97 % of the run), '
         '`suspension/force_cmd` from t = 4.000 s (20 % of the run)')
-    assert passive_to_the_end({'passive': 'none', 'passive_since': ''}, 5.0) == ''
+    assert passive_to_the_end({'passive': 'none', 'passive_since': 'none'}, 5.0) == ''
     assert passive_to_the_end({'passive': 'a,b', 'passive_since': '1.0'}, 5.0) == ''

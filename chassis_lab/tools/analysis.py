@@ -188,12 +188,12 @@ def passive_to_the_end(plant, duration):
     when they went passive and what share of the run of ``duration`` s that is, from its
     ``passive`` and ``passive_since`` values; '' if none."""
     topics = [t for t in comma_list(str(plant.get('passive', ''))) if t != 'none']
-    since = [float(s) for s in comma_list(str(plant.get('passive_since', '')))]
+    since = comma_list(str(plant.get('passive_since', '')))
     if not topics or len(since) != len(topics):
         return ''
     return '; passive to the end on ' + ', '.join(
-        f'`{t}` from t = {s:.3f} s ({100 * max(duration - s, 0.0) / duration:.0f} % of the run)'
-        for t, s in zip(topics, since))
+        f'`{t}` from t = {float(s):.3f} s ({100 * max(duration - float(s), 0.0) / duration:.0f} '
+        '% of the run)' for t, s in zip(topics, since))
 
 
 def recording_summary(run):
