@@ -520,6 +520,56 @@ def test_fdd_node_says_an_actuator_no_command_has_tested_is_ok_only_as_far_as_se
         assert [last[w] for w in wheels[1:]] == [UNTESTED] * 3
 
 
+def test_real_time_controllers_answer_only_the_newest_state_lockstep_every_state():
+    """The launcher's node parameters: newest_state_only in real time for every node that
+    answers states, in lockstep for none (there each state waits for its answers)."""
+    from chassis_lab.tools.launcher import graph_parameters
+    scenario = Scenario(SCENARIOS / 'full_graph_iso3888_rough_outage.yaml')
+    for mode, newest in (('realtime', True), ('lockstep', False)):
+        sections = graph_parameters(scenario, ['lqr', 'rsmc'], mode)
+        assert {n: v['newest_state_only'] for n, v in sections.items()
+                if 'newest_state_only' in v} == dict.fromkeys(
+                    ('suspension_lqr_node', 'yaw_smc_node', 'fdd_node'), newest), mode
+
+
+@pytest.mark.parametrize('newest', [False, True])
+def test_a_controller_that_fell_behind_answers_every_state_or_skips_to_the_newest(tmp_path, newest):
+    """yaw_smc_node (smc) on real topics, stopped (SIGSTOP) while 40 more states are published,
+    then let go: it answers all 41 in order, or with newest_state_only a few, the newest last
+    (the middleware keeps one state for it; older ones are replaced as they come in)."""
+    from chassis_lab.tools.launcher import graph_parameters
+    encoded, snaps = _dlc_snaps(41)
+    scenario = Scenario(DLC_OUTAGE, ['duration=0.1'])
+    values = dict(graph_parameters(scenario, ['smc'], 'lockstep')['yaw_smc_node'],
+                  newest_state_only=newest)
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    with graph_node('behind') as (node, ex), \
+            node_processes(tmp_path, {'yaw_smc_node': values}) as (procs, params):
+        answers = []
+        sub = node.create_subscription(JointState, 'dyc/torque_cmd',
+                                       lambda m: answers.append(mu.header_stamp_ns(m)), qos)
+        states = node.create_publisher(JointState, 'vehicle/state', qos)
+        proc = procs.start('yaw_smc_node', [params])
+        assert spin_until(ex, lambda: states.get_subscription_count()
+                          and sub.get_publisher_count(), 20)
+        states.publish(encoded[0])
+        assert spin_until(ex, lambda: answers, 10)
+        os.kill(proc.pid, signal.SIGSTOP)
+        try:
+            for message in encoded[1:]:
+                states.publish(message)
+            spin_until(ex, lambda: False, 0.3)
+        finally:
+            os.kill(proc.pid, signal.SIGCONT)
+        assert spin_until(ex, lambda: answers[-1] == snaps[-1].stamp_ns, 10), answers
+        spin_until(ex, lambda: False, 0.3)          # nothing more comes
+    assert answers == sorted(set(answers)) and answers[-1] == snaps[-1].stamp_ns
+    if newest:
+        assert len(answers) <= 10, len(answers)
+    else:
+        assert answers == [s.stamp_ns for s in snaps]
+
+
 def _lockstep_peer(tmp_path, node_name, controllers, ins, out, steps):
     """Start ``node_name`` (lockstep parameters of DLC_OUTAGE with ``controllers``) against a test
     node that publishes on ``ins`` and subscribes to ``out``; run ``steps(publish, answers,

@@ -37,8 +37,16 @@ BETA_MAX_PARAM = Param('beta_max', 0.1745, "side-slip limit of the road: 0.1745 
                        "packed snow (the DYC thesis'); the reference keeps β within it, metrics "
                        'count the time beyond it', 'rad', 0.0, 1.6, lo_open=True)
 
+NEWEST_STATE_PARAM = Param(
+    'newest_state_only', False, 'answer only the newest vehicle/state waiting, the older ones '
+    'dropped (its subscription keeps one): a node that falls behind in real time skips to the '
+    'present instead of answering states whose commands the plant would discard as stale; the '
+    'laws take the time between the states they see from their stamps. The launcher sets it in '
+    'real time; false (lockstep, replays): every state is answered')
+
 SUSPENSION_PARAMS = (
     VEHICLE_PARAM,
+    NEWEST_STATE_PARAM,
     Param('law', 'lqr', 'control law', choices=SUSPENSION_LAWS),
     FORCE_LIMIT_PARAM,
     Param('hold_time', 0.2, 'command zero force before this simulation time (the thesis held u = 0 '
@@ -153,7 +161,8 @@ class ControllerSpec:
         return validate(self.schema, {**values, **self.overrides}, self.node)
 
 
-YAW_PARAMS = dyc.yaw_params(VEHICLE_PARAM, TORQUE_LIMIT_PARAM, BETA_MAX_PARAM, REFERENCE_PARAMS)
+YAW_PARAMS = (*dyc.yaw_params(VEHICLE_PARAM, TORQUE_LIMIT_PARAM, BETA_MAX_PARAM,
+                              REFERENCE_PARAMS), NEWEST_STATE_PARAM)
 
 CONTROLLERS = {
     **{law: ControllerSpec(node=SUSPENSION_NODE, topic=SUSPENSION_TOPIC, schema=SUSPENSION_PARAMS,
@@ -177,7 +186,7 @@ class ObserverSpec:
     build: object     #: build(validated node values, Vehicle) -> observer with .update(snapshot, commands)
 
 
-FDD_PARAMS_NODE = (VEHICLE_PARAM, TORQUE_LIMIT_PARAM, *fdd.FDD_PARAMS,
+FDD_PARAMS_NODE = (VEHICLE_PARAM, TORQUE_LIMIT_PARAM, *fdd.FDD_PARAMS, NEWEST_STATE_PARAM,
                    Param('command_wait', True, 'lockstep: answer state k only with the torque '
                          'command of state k-1, however late it comes (runs repeat bit for bit); '
                          'false (real time): go on with the nearest command once a later one has '

@@ -14,6 +14,14 @@ COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 # Deep enough that a replayed recording (open loop, 1 kHz) survives a second of this node being
 # starved of CPU; in lockstep only one state is ever waiting.
 STATE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: ``newest_state_only``: the middleware keeps the newest state for the node, replacing any older
+#: one it has not taken yet
+NEWEST_STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def state_qos(values):
+    """The vehicle/state subscription's QoS for a node's validated ``values``."""
+    return NEWEST_STATE_QOS if values['newest_state_only'] else STATE_QOS
 
 
 class ControllerNode(LeanNode):
@@ -31,7 +39,8 @@ class ControllerNode(LeanNode):
         # matching with this new publisher (nothing is clipped by then anyway).
         self.diag_schedule = SimTimeSchedule(values['diagnostics_rate'], skip_zero=True)
         # every step's messages travel as CDR bytes (msgs_util): no conversion to Python messages
-        self.create_subscription(JointState, 'vehicle/state', self.on_state, STATE_QOS, raw=True)
+        self.create_subscription(JointState, 'vehicle/state', self.on_state, state_qos(values),
+                                 raw=True)
         self.answers = Answers(self.pub)   # a re-sent state gets the same answers again
         self.get_logger().info(f"law {values['law']} on vehicle {values['vehicle']}, {limit} "
                                f"{values[limit]:g}")

@@ -16,6 +16,7 @@ from ..core.controllers import FAULTS_TOPIC, FDD_NODE, FDD_PARAMS_NODE, TORQUE_T
 from ..core.fdd import build_fdd, wheel_statuses
 from ..core.params import ParameterError
 from ..core.timing import SimTimeSchedule
+from .controller_node import state_qos
 from .ros_params import declare_and_validate
 from .runtime import Answers, LeanNode, NodeEntry, decoded, run_nodes
 
@@ -40,7 +41,8 @@ class FddNode(LeanNode):
         self.alarms = None
         self.tested = np.zeros(4, dtype=bool)   # per wheel: a command its outage would show in
         self.dropped = 0
-        self.create_subscription(JointState, 'vehicle/state', self.on_state, QOS, raw=True)
+        self.create_subscription(JointState, 'vehicle/state', self.on_state, state_qos(values),
+                                 raw=True)
         self.create_subscription(JointState, TORQUE_TOPIC, self.on_command, QOS, raw=True)
         self.get_logger().info(f"FDD on vehicle {values['vehicle']}: threshold "
                                f"{values['fdd.threshold']:g} rad/s, persistence "

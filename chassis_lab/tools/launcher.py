@@ -256,6 +256,8 @@ def graph_parameters(scenario, controllers, mode=None, recording=None, stats_fil
         for key in ('fdd.wait', 'command_wait'):
             if key in values:
                 values[key] = values[key] and lockstep
+        if 'newest_state_only' in values:   # in real time the plant discards stale answers
+            values['newest_state_only'] = values['newest_state_only'] or not lockstep
     # Named, not counted: someone else's subscriber (a second recorder) must not start the run.
     # The observers answer every state too; lockstep waits for them, so none falls behind.
     plant_values = dict(scenario.plant, required_commands=','.join(topics),
