@@ -39,7 +39,7 @@ class FddNode(LeanNode):
         self.previous = None            # stamp of the last state answered
         self.answers = Answers(self.pub)   # a re-sent state gets the same answers again
         self.alarms = None
-        self.tested = np.zeros(4, dtype=bool)   # per wheel: a command its outage would show in
+        self.tested = np.zeros(4, dtype=bool)   # per wheel: a command so far an outage shows in
         self.dropped = 0
         self.create_subscription(JointState, 'vehicle/state', self.on_state, state_qos(values),
                                  raw=True)
