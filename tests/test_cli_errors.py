@@ -139,3 +139,17 @@ def test_a_closed_output_pipe_ends_quietly(args, code):
     proc.stdout.close()
     err = proc.stderr.read()
     assert proc.wait(timeout=60) == code and err == '', err
+
+
+def test_json_output_holds_nothing_but_what_the_command_prints():
+    """Under --json, a line a library writes straight to file descriptor 1 (as Fast DDS does
+    with its shared-memory errors) goes to stderr; the command's own print stays on stdout."""
+    import subprocess
+    import sys
+    code = ("import os; from chassis_lab.tools.cli import stdout_for_json_only\n"
+            "with stdout_for_json_only():\n"
+            "    os.write(1, b'RTPS_TRANSPORT_SHM Error\\n'); print('{\"a\": 1}')\n"
+            "print('after')")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)
+    assert out.stdout == '{"a": 1}\nafter\n'
+    assert out.stderr == 'RTPS_TRANSPORT_SHM Error\n'

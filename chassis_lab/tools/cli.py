@@ -1,6 +1,7 @@
 """chassis-lab: the umbrella command (run, offline, faults, record, replay, analyze, lqr,
 bicycle, params, bench)."""
 import argparse
+from contextlib import contextmanager
 import json
 import os
 from pathlib import Path
@@ -633,6 +634,28 @@ def main(argv=None):
         sys.exit(128 + signal.SIGPIPE)
 
 
+@contextmanager
+def stdout_for_json_only():
+    """While it lasts, ``sys.stdout`` writes to the real standard output and anything else that
+    writes to file descriptor 1 goes to stderr: the middleware's own log lines (Fast DDS prints
+    its shared-memory transport's errors there) would otherwise stand before a --json
+    command's JSON and make it unreadable."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    ours, theirs = open(saved, 'w', closefd=False), sys.stdout
+    sys.stdout = ours
+    try:
+        yield
+    finally:
+        try:
+            ours.flush()
+        finally:
+            sys.stdout = theirs
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
 def _main(argv):
     parser = build_parser()
     try:
@@ -643,11 +666,15 @@ def _main(argv):
         parser.commands[args.command].error(f'unrecognized arguments: {" ".join(extra)}')
     from .launcher import RunError
     from .replay import ReplayError
+    command = {'offline': cmd_offline, 'run': cmd_run, 'faults': cmd_faults, 'record': cmd_record,
+               'replay': cmd_replay, 'analyze': cmd_analyze, 'lqr': cmd_lqr,
+               'bicycle': cmd_bicycle, 'params': cmd_params, 'bench': cmd_bench}[args.command]
     try:
-        {'offline': cmd_offline, 'run': cmd_run, 'faults': cmd_faults, 'record': cmd_record,
-         'replay': cmd_replay, 'analyze': cmd_analyze, 'lqr': cmd_lqr, 'bicycle': cmd_bicycle,
-         'params': cmd_params,
-         'bench': cmd_bench}[args.command](args)
+        if getattr(args, 'json', False):
+            with stdout_for_json_only():
+                command(args)
+        else:
+            command(args)
         sys.stdout.flush()
     except (ParameterError, DesignError, RunError, RecordingError, ReplayError) as e:
         print(f'chassis-lab {args.command}: error: {e}', file=sys.stderr)
