@@ -1,6 +1,8 @@
 """Every chassis-lab subcommand given a missing file, a folder where a file is expected, an
 unknown option and an out-of-range value: exit code 2 (usage) or 1 (runtime) and one line on
 stderr that names the problem; nothing starts, nothing is written to stdout."""
+import contextlib
+import io
 import subprocess
 
 import pytest
@@ -153,3 +155,9 @@ def test_json_output_holds_nothing_but_what_the_command_prints():
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, check=True)
     assert out.stdout == '{"a": 1}\nafter\n'
     assert out.stderr == 'RTPS_TRANSPORT_SHM Error\n'
+    # captured in this process (sys.stdout not fd 1): the JSON stays where the caller reads it
+    from chassis_lab.tools.cli import stdout_for_json_only
+    captured = io.StringIO()
+    with contextlib.redirect_stdout(captured), stdout_for_json_only():
+        print('{"b": 2}')
+    assert captured.getvalue() == '{"b": 2}\n'

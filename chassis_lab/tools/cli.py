@@ -639,7 +639,15 @@ def stdout_for_json_only():
     """While it lasts, ``sys.stdout`` writes to the real standard output and anything else that
     writes to file descriptor 1 goes to stderr: the middleware's own log lines (Fast DDS prints
     its shared-memory transport's errors there) would otherwise stand before a --json
-    command's JSON and make it unreadable."""
+    command's JSON and make it unreadable. Where ``sys.stdout`` is not file descriptor 1 (output
+    captured in the caller's process) nothing else writes into it, and nothing changes."""
+    try:
+        is_fd1 = sys.stdout.fileno() == 1
+    except (AttributeError, OSError, ValueError):    # io.UnsupportedOperation is both of the last
+        is_fd1 = False
+    if not is_fd1:
+        yield
+        return
     sys.stdout.flush()
     saved = os.dup(1)
     os.dup2(2, 1)
