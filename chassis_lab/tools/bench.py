@@ -13,7 +13,7 @@ from ..config import Scenario, config_dir
 from ..core.simulate import run
 from ..core.params import ParameterError
 from ..core.timing import RECORDED_LATENCY, duration_text, latency_text, period_stats, plural
-from .graph import check_rt_priority, isolated_env, pick_domain_id, set_scheduling
+from .graph import check_rt_priority, domain_or_free, isolated_env, set_scheduling
 from .offline import offline_setup
 
 ROUND_TRIPS = 3000
@@ -165,8 +165,7 @@ def empty_timer(rate, duration, domain_id=None, rt_priority=0):
     graph's run: beside the graph's figures it tells the machine's share of the jitter from the
     graph's. One 5 s run of it varies 2–5× from the next here (:func:`empty_timer_runs`).
     """
-    domain = (pick_domain_id(avoid=[os.environ.get('ROS_DOMAIN_ID', '')]) if domain_id is None
-              else domain_id)
+    domain = domain_or_free(domain_id)
     proc = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.bench', 'ticker', str(rate),
                              str(duration)], env=isolated_env(domain), stdout=subprocess.PIPE,
                             stdin=subprocess.DEVNULL, text=True, start_new_session=True)
@@ -236,8 +235,7 @@ def round_trip_rate(domain_id=None):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    domain = (pick_domain_id(avoid=[os.environ.get('ROS_DOMAIN_ID', '')]) if domain_id is None
-              else domain_id)
+    domain = domain_or_free(domain_id)
     env = isolated_env(domain)
     os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')})
     echo = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.bench', 'echo'], env=env,

@@ -37,6 +37,14 @@ def pick_domain_id(avoid=()):
     return random.choice(choices)
 
 
+def domain_or_free(domain_id=None):
+    """``domain_id``, or where it is None a free one other than this process's own
+    (``ROS_DOMAIN_ID``)."""
+    if domain_id is not None:
+        return domain_id
+    return pick_domain_id(avoid=[os.environ.get('ROS_DOMAIN_ID', '')])
+
+
 def check_rt_priority(priority):
     """ParameterError unless processes started from here can run under SCHED_FIFO at
     ``priority`` (Linux; root, CAP_SYS_NICE or an rtprio limit, ``ulimit -r``). Tried on this

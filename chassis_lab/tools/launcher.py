@@ -18,7 +18,8 @@ from ..bag.recorder import RECORDER_NODE
 from ..config import write_params_file
 from ..core.params import ParameterError
 from ..core.scenario import PLANT_NODE, run_metrics, substeps
-from .graph import NodeProcesses, check_rt_priority, isolated_env, pick_domain_id, set_scheduling
+from .graph import (NodeProcesses, check_rt_priority, domain_or_free, isolated_env,
+                    set_scheduling)
 
 OBSERVER_NODE = 'chassis_lab_observer'
 
@@ -59,8 +60,7 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     if record:
         refuse_used_folder(out)
     out.mkdir(parents=True, exist_ok=True)
-    domain = domain_id if domain_id is not None else pick_domain_id(
-        avoid=[os.environ.get('ROS_DOMAIN_ID', '')])
+    domain = domain_or_free(domain_id)
     env = isolated_env(domain)
     os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')})
 
