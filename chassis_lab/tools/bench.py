@@ -182,12 +182,12 @@ def empty_timer(rate, duration, domain_id=None, rt_priority=0):
     return json.loads(out.splitlines()[-1])
 
 
-def empty_timer_runs(rate, duration, domain_id=None, rt_priority=0, runs=None):
-    """:func:`empty_timer` ``runs`` times (default :data:`EMPTY_TIMER_RUNS`), one after the
-    other: {'rate': rate, 'rt_priority': rt_priority, 'runs': [their stats]}."""
+def empty_timer_runs(rate, duration, domain_id=None, rt_priority=0):
+    """:func:`empty_timer` :data:`EMPTY_TIMER_RUNS` times, one after the other: {'rate': rate,
+    'rt_priority': rt_priority, 'runs': [their stats]}."""
     return {'rate': rate, 'rt_priority': rt_priority,
             'runs': [empty_timer(rate, duration, domain_id, rt_priority)
-                     for _ in range(runs or EMPTY_TIMER_RUNS)]}
+                     for _ in range(EMPTY_TIMER_RUNS)]}
 
 
 def empty_timer_text(timer, duration):
