@@ -209,14 +209,14 @@ def recording_summary(run):
                      f"{p.get('road.type')}, dt {p.get('dt')} s, speed {float(p.get('speed', 0.0)):.3g} m/s")
     lines += [f'- **incomplete**: {line}' for line in rec.recovery]
     missing, gaps = run.missing_states
+    duration, end = recorded_values(run.plant)['duration'], run.snapshots[-1].t
     if not run.finished and rec.recovery:
         lines.append(f'- **the end of the run is not in what was readable**: its states end at t = '
-                     f'{run.snapshots[-1].t:.3f} s of {recorded_values(run.plant)["duration"]:g} s')
+                     f'{end:.3f} s of {duration:g} s')
     elif not run.finished:
         status = run.statuses.get('plant_node')
         said = (f'plant_node said last: "{status.message}"' if status else
                 'no status from plant_node')
-        duration, end = recorded_values(run.plant)['duration'], run.snapshots[-1].t
         if end >= duration - 1e-9:
             lines.append(f"- **the plant's final status is not in the recording** (lost on the way "
                          f"to the recorder, or the recorder stopped before it): its states reach "
@@ -238,7 +238,7 @@ def recording_summary(run):
         lines.append(f"- **actuators passive at times**: at {plant['timeouts']} ticks a command "
                      "topic had no command newer than `command_timeout` (counted per topic); the "
                      "metrics are those of a car partly without its controllers" +
-                     passive_to_the_end(plant, recorded_values(run.plant)['duration']))
+                     passive_to_the_end(plant, duration))
     if run.answer_latency is not None:
         lines.append(f'- {RECORDED_LATENCY}: ' + '; '.join(
                          latency_text(stats, f'`{topic}`' if topic != 'all' else 'all answers')
