@@ -145,6 +145,52 @@ def test_step_substeps_and_accelerations_match(opts):
     assert worst_acc < RTOL
 
 
+@needs_numba
+@pytest.mark.parametrize('opts', OPTIONS, ids=OPTION_IDS)
+def test_a_wheel_worked_out_again_in_part_gives_the_same_forces(opts):
+    """yaw_terms' differences work out one wheel again with its spin or the steering moved; with
+    pure slip only the force whose slip can move is (F_x for the spin; F_y for the steering with
+    the thesis' CG-speed slip ratio). The forces must be the very numbers a whole new working out
+    gives: with combined slip, or a slip ratio of the wheel's own heading, both move."""
+    c = hk._pack(P, opts, DT, hk.MAX_SUBSTEPS)
+    forces = slice(hk.W_FX, hk.W_FYB + 1)
+    for _, x, steer, _, fz, mu in CASES:
+        w = np.zeros((hk.N_WORK, 10))
+        hk._tyre_coefficients(fz, mu, c, w)
+        hk._tyre_forces(x, math.cos(steer), math.sin(steer), c, w)
+        v_cg = kernels.signed_speed(x[hm.VX], x[hm.VY])
+        for i in range(4):
+            spun = x.copy()
+            spun[hm.OMEGA.start + i] += 1e-6 * max(1.0, abs(x[hm.OMEGA.start + i]))
+            for moved, state, angle in ((hk.MOVED_SPIN, spun, steer),
+                                        (hk.MOVED_STEER, x, steer + 1e-7)):
+                part, whole = w.copy(), w.copy()
+                args = (math.cos(angle), math.sin(angle), c)
+                hk._wheel_forces(state, *args, part, i, v_cg, moved)
+                hk._wheel_forces(state, *args, whole, i, v_cg, hk.MOVED_ANY)
+                assert part[forces].tobytes() == whole[forces].tobytes(), (moved, i)
+
+
+@needs_numba
+def test_tyre_coefficients_follow_their_loads_and_friction():
+    """The coefficients are kept while (F_z, μ) stay the same (the full car's step asks twice, the
+    yaw law each step with the static loads); any change, a zero's sign included, works them out
+    again: what is kept is the same, to the bit, as a fresh working out."""
+    c = hk._pack(P, hm.SlipOptions(combined='ellipse'), DT, hk.MAX_SUBSTEPS)
+    static = hm.static_loads(P)
+    mu_split = np.array([1.0, 0.3, 1.0, 0.3])
+    sequence = [(static, np.ones(4)), (static, np.ones(4)), (static, mu_split),
+                (static * 1.1, mu_split), (static, np.ones(4)),
+                (static, np.array([0.0, 1.0, 1.0, 1.0])), (static, np.array([-0.0, 1.0, 1.0, 1.0]))]
+    w = np.zeros((hk.N_WORK, 10))
+    for fz, mu in sequence:
+        hk._tyre_coefficients(fz, mu, c, w)
+        fresh = np.zeros((hk.N_WORK, 10))
+        hk._tyre_coefficients(fz, mu, c, fresh)
+        assert w[:4].tobytes() == fresh[:4].tobytes(), (fz, mu)
+    assert np.signbit(w[0, hk.T_SX])       # the last μ's -0.0 reached the coefficients
+
+
 BITWISE_SCRIPT = r'''
 import sys
 try:

@@ -16,8 +16,12 @@ C library's by an ulp now and then, which leaves differences of about 1e-16. Wit
 (``NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL"``) the two paths agree to the bit. What the
 compiled code does differently is only what cannot change a number: the Magic Formula
 coefficients B, C, D, E, the peak slips and the slip stiffnesses depend on F_z and μ alone, which
-are held over the step, so they are computed once per step instead of once per evaluation, and
-the tyre slopes, which the derivatives do not use, are not computed there.
+are held over the step, so they are computed once per step instead of once per evaluation (and
+not again while F_z and μ stay the same: the full car's step asks twice, the yaw law each step on
+the static loads); the tyre slopes, which the derivatives do not use, are not computed there; the
+full car's step takes the first RK4 stage's tyre forces from the accelerations it has just worked
+out at the same state; and where the yaw law's differences move one wheel's spin or the steering,
+the pure-slip force that cannot move is kept rather than worked out again.
 
 No ``fastmath``: the results must not depend on how LLVM reorders them.
 """
@@ -47,12 +51,18 @@ N_MF = 11
 LONG, LAT = MF, MF + N_MF
 N_CONST = MF + 2 * N_MF
 # the work array ``w`` (N_WORK, 10): rows 0..3 the tyre coefficients held over a step, one row
-# per wheel (columns T_*), then the RK4 state, stage state and k1..k4, then per-wheel scratch
+# per wheel (columns T_*), then the RK4 state, stage state and k1..k4, then per-wheel scratch,
+# then the (F_z, μ) the coefficients are of (columns 0..3, 4..7; column 8 is 1.0 once they are)
 T_BX, T_EX, T_SX, T_BY, T_EY, T_SY, T_KP, T_AP, T_CK, T_CA = range(10)
 W_X, W_XS, W_K1, W_K2, W_K3, W_K4 = range(4, 10)
 W_FX, W_FY, W_FXB, W_FYB, W_DENOM, W_HELD = range(10, 16)
+W_KEY = 16
 _FORCE_ROWS = (W_FX, W_FY, W_FXB, W_FYB)
-N_WORK = 16
+N_WORK = 17
+#: what moved since a wheel's forces in ``w`` were worked out, for :func:`_wheel_forces`: anything,
+#: only that wheel's spin ω (so only its slip ratio κ) or only the steering angle (so, with the
+#: thesis' kinematics, only the front slip angles α)
+MOVED_ANY, MOVED_SPIN, MOVED_STEER = 0, 1, 2
 
 
 def _pack(params, slip, dt, max_substeps, longitudinal=tyre.THESIS_LONGITUDINAL,
@@ -142,8 +152,24 @@ def _peak_slips(w, col_b, col_e, col_out, target):
 
 
 @_jit
+def _same(a, b):
+    """a and b the same float, zeros of either sign told apart (NaN is never the same)."""
+    return a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
+
+
+@_jit
 def _tyre_coefficients(fz, mu, c, w):
-    """What of the tyres depends on (F_z, μ) only, per wheel, into rows 0..3 of ``w``."""
+    """What of the tyres depends on (F_z, μ) only, per wheel, into rows 0..3 of ``w``; nothing
+    to do when they are already of these (F_z, μ): the plant's step asks twice with the same,
+    the yaw law each step with the same static loads."""
+    key = w[W_KEY]
+    if key[8] == 1.0:
+        same = True
+        for i in range(4):
+            same = same and _same(key[i], fz[i]) and _same(key[4 + i], mu[i])
+        if same:
+            return
+    key[8] = 0.0            # until every row is of the new (F_z, μ): _peak_slips may raise
     Cx, Cy = c[LONG], c[LAT]
     for i in range(4):
         on = fz[i] > 0.0
@@ -159,6 +185,9 @@ def _tyre_coefficients(fz, mu, c, w):
     if c[COMB] == 1.0:
         _peak_slips(w, T_BX, T_EX, T_KP, c[LONG + MF_TARGET])
         _peak_slips(w, T_BY, T_EY, T_AP, c[LAT + MF_TARGET])
+    for i in range(4):
+        key[i], key[4 + i] = fz[i], mu[i]
+    key[8] = 1.0
 
 
 @_jit
@@ -185,12 +214,17 @@ def _tyre_forces(x, cos_s, sin_s, c, w):
     frame into W_FXB, W_FYB (columns 0..3)."""
     v_cg = _signed_speed(x[0], x[1])
     for i in range(4):
-        _wheel_forces(x, cos_s, sin_s, c, w, i, v_cg)
+        _wheel_forces(x, cos_s, sin_s, c, w, i, v_cg, MOVED_ANY)
 
 
 @_jit
-def _wheel_forces(x, cos_s, sin_s, c, w, i, v_cg):
-    """:func:`_tyre_forces` of wheel ``i`` alone (``v_cg``: the signed speed of the CG)."""
+def _wheel_forces(x, cos_s, sin_s, c, w, i, v_cg, moved):
+    """:func:`_tyre_forces` of wheel ``i`` alone (``v_cg``: the signed speed of the CG).
+
+    With pure slip a wheel's F_x depends on κ alone and F_y on α alone, so where ``moved``
+    says only one of them can have moved since ``w``'s forces were worked out, the other force
+    is taken from ``w``: the same number, without its Magic Formula (its arctangents and sine).
+    """
     vx, vy, r = x[0], x[1], x[2]
     floor, R_w = c[FLOOR], c[R_W]
     thesis = c[KIN] == 0.0
@@ -204,13 +238,29 @@ def _wheel_forces(x, cos_s, sin_s, c, w, i, v_cg):
     along = body_x * cos_d + body_y * sin_d
     across = -body_x * sin_d + body_y * cos_d
     rolling = v_cg if thesis else along
-    alpha = -math.atan(across / _maximum(along, floor))
-    roll = R_w * _maximum(x[3 + i], 0.0)
-    kappa = (roll - rolling) / _maximum(_maximum(abs(rolling), abs(roll)), floor)
-    f_x, f_y = _tyre_fx_fy(kappa, alpha, w, i, c)
+    pure = c[COMB] == 0.0
+    if pure and moved == MOVED_SPIN:            # α, so F_y, as before
+        kappa = _slip_ratio(x[3 + i], rolling, R_w, floor)
+        f_x = _mf_force(w[i, T_BX], c[LONG], w[i, T_EX], w[i, T_SX], kappa)
+        f_y = w[W_FY, i]
+    elif pure and thesis and moved == MOVED_STEER:      # κ (of v_cg and ω), so F_x, as before
+        alpha = -math.atan(across / _maximum(along, floor))
+        f_x = w[W_FX, i]
+        f_y = _mf_force(w[i, T_BY], c[LAT], w[i, T_EY], w[i, T_SY], alpha)
+    else:
+        alpha = -math.atan(across / _maximum(along, floor))
+        kappa = _slip_ratio(x[3 + i], rolling, R_w, floor)
+        f_x, f_y = _tyre_fx_fy(kappa, alpha, w, i, c)
     w[W_FX, i], w[W_FY, i] = f_x, f_y
     w[W_FXB, i] = f_x * cos_d - f_y * sin_d
     w[W_FYB, i] = f_x * sin_d + f_y * cos_d
+
+
+@_jit
+def _slip_ratio(omega, rolling, R_w, floor):
+    """A wheel's κ at spin ``omega`` and rolling speed ``rolling`` (handling.tyre_state)."""
+    roll = R_w * _maximum(omega, 0.0)
+    return (roll - rolling) / _maximum(_maximum(abs(rolling), abs(roll)), floor)
 
 
 @_jit
@@ -229,6 +279,12 @@ def _yaw_acc_of_forces(c, w):
 def _derivatives(x, cos_s, sin_s, torque, c, w, dx):
     """handling.derivatives into ``dx``."""
     _tyre_forces(x, cos_s, sin_s, c, w)
+    _derivatives_of_forces(x, torque, c, w, dx)
+
+
+@_jit
+def _derivatives_of_forces(x, torque, c, w, dx):
+    """:func:`_derivatives` with the tyre forces at ``x`` already in ``w``."""
     vx, vy, r, psi = x[0], x[1], x[2], x[9]
     sx, sy = 0.0, 0.0                        # np.sum of four: from 0.0, left to right
     for i in range(4):
@@ -325,6 +381,19 @@ def _check_shapes(x, torque, fz, mu, w):
 @_jit
 def _step(x0, steer, torque, fz, mu, c, w, out):
     """HandlingDynamics.step from ``x0`` into ``out``; returns the sub-steps taken."""
+    return _step_from(x0, steer, torque, fz, mu, c, w, out, False)
+
+
+@_jit
+def step_after_accelerations(x0, steer, torque, fz, mu, c, w, out):
+    """:func:`_step` right after :func:`_accelerations` at the same ``x0``, steering, F_z and
+    μ (``w`` untouched since): the first stage takes the tyre forces that left in ``w``."""
+    return _step_from(x0, steer, torque, fz, mu, c, w, out, True)
+
+
+@_jit
+def _step_from(x0, steer, torque, fz, mu, c, w, out, forces_at_x0):
+    """:func:`_step`; ``forces_at_x0``: ``w`` holds the tyre forces at ``x0`` already."""
     _check_shapes(x0, torque, fz, mu, w)
     if out.shape[0] != 10:
         raise ValueError('out needs 10 values')
@@ -337,8 +406,11 @@ def _step(x0, steer, torque, fz, mu, c, w, out):
     x, xs, k1, k2, k3, k4 = w[W_X], w[W_XS], w[W_K1], w[W_K2], w[W_K3], w[W_K4]
     for j in range(10):
         x[j] = x0[j]
-    for _ in range(n):
-        _derivatives(x, cos_s, sin_s, torque, c, w, k1)
+    for sub in range(n):
+        if sub == 0 and forces_at_x0:    # (_substeps, if it worked them out, did so at x0)
+            _derivatives_of_forces(x, torque, c, w, k1)
+        else:
+            _derivatives(x, cos_s, sin_s, torque, c, w, k1)
         for j in range(10):
             xs[j] = x[j] + half * k1[j]
         _derivatives(xs, cos_s, sin_s, torque, c, w, k2)
@@ -359,9 +431,10 @@ def _step(x0, steer, torque, fz, mu, c, w, out):
 
 
 @_jit
-def _yaw_acc(x, cos_s, sin_s, c, w, zero, tmp):
-    _derivatives(x, cos_s, sin_s, zero, c, w, tmp)
-    return tmp[2]
+def _yaw_acc(x, cos_s, sin_s, c, w):
+    """``_derivatives``' γ̇ at ``x`` alone (it does not depend on the torques)."""
+    _tyre_forces(x, cos_s, sin_s, c, w)
+    return _yaw_acc_of_forces(c, w)
 
 
 @_jit
@@ -369,7 +442,7 @@ def _yaw_terms(x, steer, steer_rate, fz, mu, c, w, g):
     """handling.yaw_terms: returns (γ̇, φ), G into ``g``."""
     _check_shapes(x, fz, fz, mu, w)
     _tyre_coefficients(fz, mu, c, w)
-    zero, tmp, drift, xs = np.zeros(4), np.empty(10), np.empty(10), np.empty(10)
+    zero, drift, xs = np.zeros(4), np.empty(10), np.empty(10)
     h_t, h_d, h_w = 1e-6, 1e-7, 1e-6            # handling.YAW_TERM_STEPS
     cos_s, sin_s = math.cos(steer), math.sin(steer)
     _derivatives(x, cos_s, sin_s, zero, c, w, drift)
@@ -382,8 +455,10 @@ def _yaw_terms(x, steer, steer_rate, fz, mu, c, w, g):
     for r in range(4):
         for i in range(4):
             base[r, i] = w[_FORCE_ROWS[r], i]
-    up = _yaw_acc_moved(x, math.cos(steer + h_d), math.sin(steer + h_d), c, w, 0, 2, v_cg)
-    down = _yaw_acc_moved(x, math.cos(steer - h_d), math.sin(steer - h_d), c, w, 0, 2, v_cg)
+    up = _yaw_acc_moved(x, math.cos(steer + h_d), math.sin(steer + h_d), c, w, 0, 2, v_cg,
+                        MOVED_STEER)
+    down = _yaw_acc_moved(x, math.cos(steer - h_d), math.sin(steer - h_d), c, w, 0, 2, v_cg,
+                          MOVED_STEER)
     steering = (up - down) / (2.0 * h_d) * steer_rate
     for i in range(2):
         _restore_forces(w, base, i)
@@ -392,18 +467,18 @@ def _yaw_terms(x, steer, steer_rate, fz, mu, c, w, g):
     for i in range(4):
         h = h_w * _maximum(1.0, abs(x[3 + i]))
         xs[3 + i] = x[3 + i] + h
-        up = _yaw_acc_moved(xs, cos_s, sin_s, c, w, i, i + 1, v_cg)
+        up = _yaw_acc_moved(xs, cos_s, sin_s, c, w, i, i + 1, v_cg, MOVED_SPIN)
         xs[3 + i] = x[3 + i] - h
-        down = _yaw_acc_moved(xs, cos_s, sin_s, c, w, i, i + 1, v_cg)
+        down = _yaw_acc_moved(xs, cos_s, sin_s, c, w, i, i + 1, v_cg, MOVED_SPIN)
         xs[3 + i] = x[3 + i]
         _restore_forces(w, base, i)
         g[i] = (up - down) / (2.0 * h) / c[I_W]
     for j in range(10):
         xs[j] = x[j] + h_t * drift[j]
-    up = _yaw_acc(xs, cos_s, sin_s, c, w, zero, tmp)
+    up = _yaw_acc(xs, cos_s, sin_s, c, w)
     for j in range(10):
         xs[j] = x[j] - h_t * drift[j]
-    phi = (up - _yaw_acc(xs, cos_s, sin_s, c, w, zero, tmp)) / (2.0 * h_t)
+    phi = (up - _yaw_acc(xs, cos_s, sin_s, c, w)) / (2.0 * h_t)
     phi += steering
     return gamma_dot, phi
 
@@ -416,11 +491,11 @@ def _restore_forces(w, base, i):
 
 
 @_jit
-def _yaw_acc_moved(x, cos_s, sin_s, c, w, first, end, v_cg):
+def _yaw_acc_moved(x, cos_s, sin_s, c, w, first, end, v_cg, moved):
     """The yaw acceleration with wheels first…end−1 worked out again at ``x`` and the steering
-    (cos, sin), the others' forces as they are in ``w``."""
+    (cos, sin), what ``moved`` says having moved, the others' forces as they are in ``w``."""
     for i in range(first, end):
-        _wheel_forces(x, cos_s, sin_s, c, w, i, v_cg)
+        _wheel_forces(x, cos_s, sin_s, c, w, i, v_cg, moved)
     return _yaw_acc_of_forces(c, w)
 
 

@@ -174,12 +174,16 @@ def _tyre_loads(s, x, heights, rc):
 
 
 @jit
-def _advance_handling(s, h0, steer, torque, mu, rc, hc, hw):
+def _advance_handling(s, h0, steer, torque, mu, rc, hc, hw, after_accelerations):
     """HandlingPlant._advance_handling: the handling state from ``h0`` over the step on the tyre
-    loads in ``s``, the distance and the wheel angles (trapezoidal); returns the new state."""
+    loads in ``s``, the distance and the wheel angles (trapezoidal); returns the new state.
+    ``after_accelerations``: ``hk._accelerations`` at ``h0`` came just before."""
     dt = rc[C_DT]
     h = np.empty(N_HANDLING)
-    hk._step(h0, steer, torque, s[S_LOAD:S_LOAD + 4], mu, hc, hw, h)
+    if after_accelerations:
+        hk.step_after_accelerations(h0, steer, torque, s[S_LOAD:S_LOAD + 4], mu, hc, hw, h)
+    else:
+        hk._step(h0, steer, torque, s[S_LOAD:S_LOAD + 4], mu, hc, hw, h)
     s[S_H:S_H + N_HANDLING] = h
     s[S_DISTANCE] = s[S_DISTANCE] + 0.5 * dt * (np.hypot(h0[0], h0[1]) + np.hypot(h[0], h[1]))
     for i in range(4):
@@ -192,7 +196,7 @@ def _advance_handling(s, h0, steer, torque, mu, rc, hc, hw):
 def handling_step(s, torque, steer, mu, rc, hc, hw, n):
     """Advance the handling car's state ``s`` (``HandlingPlant``: static tyre loads in ``s``, no
     ride part) one step with wheel torques ``torque``; as :func:`full_step` otherwise."""
-    _advance_handling(s, s[S_H:S_H + N_HANDLING].copy(), steer, torque, mu, rc, hc, hw)
+    _advance_handling(s, s[S_H:S_H + N_HANDLING].copy(), steer, torque, mu, rc, hc, hw, False)
     return _verify(s, rc, n)
 
 
@@ -210,7 +214,7 @@ def full_step(s, u, torque, steer, mu, rc, hc, hw, road, n):
     coupling = np.dot(_matrix(rc, O_TRANSFER, 6, 2), acc)
     s[S_MOMENT], s[S_MOMENT + 1] = coupling[0], coupling[1]
     s0, w0 = s[S_DISTANCE], s[S_ROAD:S_ROAD + 4].copy()
-    h = _advance_handling(s, h0, steer, torque, mu, rc, hc, hw)
+    h = _advance_handling(s, h0, steer, torque, mu, rc, hc, hw, True)
     distance = s[S_DISTANCE]
     heights, slopes = np.empty(4), np.empty(4)
     xs_l, hs_l, sl_l, xs_r, hs_r, sl_r = _tracks(road)
