@@ -1,7 +1,6 @@
 """Replay of recordings made by rosbag2 itself, seen by a real subscriber: message count and
 content, one warning per type not installed, timing at --rate 1 and 2, topic filter and remap."""
 import subprocess
-import time
 
 import numpy as np
 import pytest
@@ -28,7 +27,9 @@ def rosbags_contents(path, topic):
 
 
 def listen(subscriptions, args, expect, timeout=30, wait_for=None):
-    """Start a replay with ``args`` while subscribed; returns ({topic: [(t_rx, msg)]}, stderr).
+    """Start a replay with ``args`` while subscribed; returns ({topic: [(t_sent, msg)]},
+    stderr), ``t_sent`` the middleware's source timestamp (s): when the replay published it,
+    whatever this process's executor was doing when it came.
 
     The replay waits for our subscriptions (--wait-for; ``wait_for`` names those of them the
     replay publishes, default all): discovery between two new processes
@@ -36,8 +37,8 @@ def listen(subscriptions, args, expect, timeout=30, wait_for=None):
     got = {topic: [] for topic, _, _ in subscriptions}
     with graph_node('replay_listener') as (node, executor):
         for topic, cls, qos in subscriptions:
-            node.create_subscription(cls, topic, lambda m, t=topic: got[t].append(
-                (time.monotonic(), m)), qos)
+            node.create_subscription(cls, topic, lambda m, info, t=topic: got[t].append(
+                (info['source_timestamp'] * 1e-9, m)), qos)
         waits = wait_for or [t for t, _, _ in subscriptions]
         proc = replay(*args, '--wait-for', ','.join(waits))
         try:
@@ -81,10 +82,10 @@ def test_replay_keeps_recorded_timing(rate):
     got, _ = listen([('/topic', String, RELIABLE)], [TALKER, '--rate', rate, '--topics', '/topic'],
                     expect=10)
     recorded = np.array([t for t, _ in rosbags_contents(TALKER / 'talker.mcap', '/topic')]) * 1e-9
-    arrived = np.array([t for t, _ in got['/topic']])
+    sent = np.array([t for t, _ in got['/topic']])
     # the replay starts at the first recorded message (of any topic: /rosout is 0.2 ms earlier)
-    error = (arrived - arrived[0]) - (recorded - recorded[0]) / rate
-    assert len(arrived) == 10
+    error = (sent - sent[0]) - (recorded - recorded[0]) / rate
+    assert len(sent) == 10
     assert np.max(np.abs(error)) < TIMING_TOLERANCE_S, error
 
 
