@@ -168,7 +168,6 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         if rt_priority:
             set_scheduling(os.getpid(), *before)
 
-    metrics = run_metrics(scenario.plant, scenario.vehicle, snapshots)
     info = {'run_dir': str(out), 'domain_id': domain, 'wall_s': wall, 'startup_s': startup,
             'real_time_factor': scenario.plant['duration'] / max(run_s, 1e-9),
             'cpu_s': cpu, 'rt_priority': rt_priority,
@@ -180,10 +179,12 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     recorded = None
     if record:
         info['recording'], recorded = _report_recording(recording, label, published, progress)
-    if len(snapshots) != published:   # real time waits for no one: a starved observer loses
-        better = recorded is not None and len(recorded.snapshots) > len(snapshots)
-        if better:
-            metrics = recorded.metrics
+    # real time waits for no one: a starved observer loses states, and the recording may have more
+    lost = len(snapshots) != published
+    better = lost and recorded is not None and len(recorded.snapshots) > len(snapshots)
+    metrics = (recorded.metrics if better
+               else run_metrics(scenario.plant, scenario.vehicle, snapshots))
+    if lost:
         print(f'warning: the launcher observed {len(snapshots)} of {published} states on '
               'vehicle/state (a machine too busy for it: the plant keeps only so many for a reader '
               'that lags); the metrics printed are ' +
