@@ -52,7 +52,9 @@ LONG, LAT = MF, MF + N_MF
 N_CONST = MF + 2 * N_MF
 # the work array ``w`` (N_WORK, 10): rows 0..3 the tyre coefficients held over a step, one row
 # per wheel (columns T_*), then the RK4 state, stage state and k1..k4, then per-wheel scratch,
-# then the (F_z, μ) the coefficients are of (columns 0..3, 4..7; column 8 is 1.0 once they are)
+# then the (F_z, μ) the coefficients are of (columns 0..3, 4..7; column 8 is 1.0 once they are).
+# The key holds F_z and μ only: a work array belongs to the one constants array ``c`` it was made
+# with (one HandlingKernel each); shared between two, it would keep the other's coefficients.
 T_BX, T_EX, T_SX, T_BY, T_EY, T_SY, T_KP, T_AP, T_CK, T_CA = range(10)
 W_X, W_XS, W_K1, W_K2, W_K3, W_K4 = range(4, 10)
 W_FX, W_FY, W_FXB, W_FYB, W_DENOM, W_HELD = range(10, 16)
@@ -387,7 +389,8 @@ def _step(x0, steer, torque, fz, mu, c, w, out):
 @_jit
 def step_after_accelerations(x0, steer, torque, fz, mu, c, w, out):
     """:func:`_step` right after :func:`_accelerations` at the same ``x0``, steering, F_z and
-    μ (``w`` untouched since): the first stage takes the tyre forces that left in ``w``."""
+    μ (``w`` untouched since): the first stage takes the tyre forces that left in ``w``. That
+    precondition is the caller's (``plant_kernel.full_step``); nothing here checks it."""
     return _step_from(x0, steer, torque, fz, mu, c, w, out, True)
 
 
