@@ -4,6 +4,7 @@ stderr that names the problem; nothing starts, nothing is written to stdout."""
 import contextlib
 import io
 import subprocess
+import sys
 
 import pytest
 
@@ -146,8 +147,6 @@ def test_a_closed_output_pipe_ends_quietly(args, code):
 def test_json_output_holds_nothing_but_what_the_command_prints():
     """Under --json, a line a library writes straight to file descriptor 1 (as Fast DDS does
     with its shared-memory errors) goes to stderr; the command's own print stays on stdout."""
-    import subprocess
-    import sys
     code = ("import os; from chassis_lab.tools.cli import stdout_for_json_only\n"
             "with stdout_for_json_only():\n"
             "    os.write(1, b'RTPS_TRANSPORT_SHM Error\\n'); print('{\"a\": 1}')\n"
@@ -156,8 +155,7 @@ def test_json_output_holds_nothing_but_what_the_command_prints():
     assert out.stdout == '{"a": 1}\nafter\n'
     assert out.stderr == 'RTPS_TRANSPORT_SHM Error\n'
     # captured in this process (sys.stdout not fd 1): the JSON stays where the caller reads it
-    from chassis_lab.tools.cli import stdout_for_json_only
     captured = io.StringIO()
-    with contextlib.redirect_stdout(captured), stdout_for_json_only():
+    with contextlib.redirect_stdout(captured), cli.stdout_for_json_only():
         print('{"b": 2}')
     assert captured.getvalue() == '{"b": 2}\n'
