@@ -241,6 +241,29 @@ def test_linear_step_sums_each_row_left_to_right_and_agrees_with_blas_to_roundin
     assert kernels.matvec(gain, x).tolist() == by_hand
 
 
+@needs_numba
+@pytest.mark.parametrize('rows', [1, 3, 4, 13, 14, 15, 18, 28, 33])
+def test_product_into_sums_every_row_left_to_right_in_its_blocks_of_14_4_and_1(rows):
+    """Whichever block a row falls in (14 rows at a time, then 4, then one), it is summed left to
+    right from 0.0 over columns first.. and, with ``add``, added to what ``out`` held."""
+    rng = np.random.default_rng(rows)
+    for n in (0, 1, 5, 14):
+        A = rng.normal(size=(rows, n + 3)) * rng.choice([1e-3, 1.0, 1e3], size=(rows, 1))
+        x, before = rng.normal(size=n), rng.normal(size=rows)
+        sums = []
+        for r in range(rows):
+            acc = 0.0
+            for c in range(n):
+                acc += float(A[r, 2 + c]) * float(x[c])
+            sums.append(acc)
+        out = before.copy()
+        kernels.product_into(A, 2, x, out, False)
+        assert out.tolist() == sums
+        out = before.copy()
+        kernels.product_into(A, 2, x, out, True)
+        assert out.tolist() == [b + a for b, a in zip(before.tolist(), sums)]
+
+
 def test_a_changed_core_source_drops_numbas_cached_code(tmp_path):
     """numba checks only the loaded function's own file; a change in any core module must drop
     the whole cache, or a kernel would keep the old code of a kernel it calls."""

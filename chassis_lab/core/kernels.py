@@ -255,9 +255,34 @@ def corner_inputs_at(s_front, wheelbase, xs_left, hs_left, slopes_left, xs_right
 @jit
 def product_into(A, first, x, out, add):
     """out = A[:, first:first + len(x)] x, each row summed left to right from 0.0 (then added
-    to ``out`` when ``add``); four rows at a time, so that their sums run side by side."""
+    to ``out`` when ``add``); 14 rows at a time (the ride model's), then 4, so that their sums run
+    side by side: each row's sum is one chain of dependent additions, and 14 of them at once keep
+    the CPU's adders busy (docs/performance.md: with 4, the ride + LQR run is about 1.2× slower)."""
     rows, n = A.shape[0], len(x)
-    r = 0
+    # Not `while r + 14 <= rows`: LLVM computes that loop's trip count with a 128-bit division,
+    # whose helper (__udivti3) numba's linker cannot find ("LLVM ERROR: Symbol not found").
+    for b in range(rows // 14):
+        r = 14 * b
+        a0 = a1 = a2 = a3 = a4 = a5 = a6 = a7 = a8 = a9 = a10 = a11 = a12 = a13 = 0.0
+        for c in range(n):
+            xc, j = x[c], first + c
+            a0 += A[r, j] * xc
+            a1 += A[r + 1, j] * xc
+            a2 += A[r + 2, j] * xc
+            a3 += A[r + 3, j] * xc
+            a4 += A[r + 4, j] * xc
+            a5 += A[r + 5, j] * xc
+            a6 += A[r + 6, j] * xc
+            a7 += A[r + 7, j] * xc
+            a8 += A[r + 8, j] * xc
+            a9 += A[r + 9, j] * xc
+            a10 += A[r + 10, j] * xc
+            a11 += A[r + 11, j] * xc
+            a12 += A[r + 12, j] * xc
+            a13 += A[r + 13, j] * xc
+        for i, a in enumerate((a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13)):
+            out[r + i] = out[r + i] + a if add else a
+    r = 14 * (rows // 14)
     while r + 4 <= rows:
         a0, a1, a2, a3 = 0.0, 0.0, 0.0, 0.0
         for c in range(n):

@@ -109,6 +109,12 @@ def _matrix(rc, offset, rows, cols):
 
 
 @jit
+def linear_matrix(rc):
+    """The ride step's [Φ Γ_u Γ_0 Γ_1 Γ_c] in ``rc``."""
+    return _matrix(rc, O_LINEAR, N_RIDE, N_LINEAR)
+
+
+@jit
 def _tracks(road):
     """The six arrays :func:`pack_road` packed: (s, h, slopes) of the left, then the right track."""
     n_l, n_r = int(road[0]), int(road[1])
@@ -131,20 +137,19 @@ def _in_contact(x, z_r, geometry, contact, stop_k):
 
 
 @jit
-def _ride_step(x, u, w0, w1, s0, s1, coupling, rc, road):
-    """RideDynamics.step: the exact linear step (plus the coupling inputs, if there are any), or
-    the contact sub-steps."""
-    linear = np.empty(N_RIDE)
-    linear_step(_matrix(rc, O_LINEAR, N_RIDE, N_LINEAR), x, u, w0, w1, coupling, linear)
+def _ride_step(x, u, w0, w1, s0, s1, coupling, rc, road, out):
+    """RideDynamics.step into ``out`` (another array than ``x``): the exact linear step (plus the
+    coupling inputs, if there are any), or the contact sub-steps."""
+    linear_step(linear_matrix(rc), x, u, w0, w1, coupling, out)
     if rc[C_NONLINEAR] == 0.0:
-        return linear
+        return
     geometry = _matrix(rc, O_GEOMETRY, 3, 4)
     contact, stop_k = rc[C_CONTACT:C_CONTACT + 9], rc[C_STOP_K:C_STOP_K + 2]
     if not (_in_contact(x, w0, geometry, contact, stop_k)
-            or _in_contact(linear, w1, geometry, contact, stop_k)):
-        return linear
+            or _in_contact(out, w1, geometry, contact, stop_k)):
+        return
     xs_l, hs_l, sl_l, xs_r, hs_r, sl_r = _tracks(road)
-    return contact_substeps(
+    out[:] = contact_substeps(
         x, u, coupling, s0, s1, rc[C_FRACTIONS:], rc[C_WHEELBASE],
         _matrix(rc, O_SUB_PHI, N_RIDE, N_RIDE), _matrix(rc, O_SUB_GU, N_RIDE, 4),
         _matrix(rc, O_SUB_G0, N_RIDE, 4), _matrix(rc, O_SUB_G1, N_RIDE, 4),
@@ -153,14 +158,20 @@ def _ride_step(x, u, w0, w1, s0, s1, coupling, rc, road):
 
 
 @jit
-def ride_step(s, u, w1, s0, s1, rc, road, n):
+def ride_step(s, x, w0, u, w1, s0, s1, linear, rc, road, n, out):
     """Advance the ride car's state ``s`` (``RidePlant``: no handling part, the road ``w1`` and
     the distance ``s1`` at the step's end given, those at its start in ``s`` and ``s0``) one step
-    with forces ``u``; as :func:`full_step` otherwise."""
-    x = _ride_step(s[S_X:S_X + N_RIDE], u, s[S_ROAD:S_ROAD + 4], w1, s0, s1, NO_COUPLING, rc,
-                   road)      # (reads its inputs, returns a new array)
-    s[S_X:S_X + N_RIDE] = x
-    s[S_ROAD:S_ROAD + 4] = w1
+    with forces ``u``; as :func:`full_step` otherwise. ``x`` and ``w0`` are the views of ``s``'s
+    ride state and road heights, ``linear`` the matrix [Φ Γ_u Γ_0 Γ_1 Γ_c] of ``rc``, ``out``
+    N_RIDE floats of scratch: made once by the caller, not in each of a run's steps."""
+    if rc[C_NONLINEAR] == 0.0:
+        linear_step(linear, x, u, w0, w1, NO_COUPLING, out)
+    else:
+        _ride_step(x, u, w0, w1, s0, s1, NO_COUPLING, rc, road, out)
+    for j in range(N_RIDE):
+        x[j] = out[j]
+    for c in range(4):
+        w0[c] = w1[c]
     s[S_DISTANCE] = s1
     _tyre_loads(s, x, w1, rc)
     return _verify(s, rc, n)
@@ -222,7 +233,8 @@ def full_step(s, u, torque, steer, mu, rc, hc, hw, road, n):
     vx = h[0]
     for c in range(4):
         s[S_ROAD + c], s[S_RATE + c] = heights[c], slopes[c] * vx
-    x = _ride_step(x0, u, w0, heights, s0, distance, coupling, rc, road)
+    x = np.empty(N_RIDE)
+    _ride_step(x0, u, w0, heights, s0, distance, coupling, rc, road, x)
     s[S_X:S_X + N_RIDE] = x
     _tyre_loads(s, x, heights, rc)
     return _verify(s, rc, n)

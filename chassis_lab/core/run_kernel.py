@@ -168,18 +168,18 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, yaw, use_fdd, f
     for c in range(4):
         mu[c] = mu_col[k, c]
     steer = steer_col[k]
-    u_cmd, t_cmd, scratch = np.empty(4), np.empty(4), np.empty(4)
+    u_cmd, t_cmd, scratch, x_next = np.empty(4), np.empty(4), np.empty(4), np.empty(pk.N_RIDE)
+    law, x, h = laws[0], s[pk.S_X:pk.S_X + pk.N_RIDE], s[pk.S_H:pk.S_H + pk.N_HANDLING]
+    w0, linear = s[pk.S_ROAD:pk.S_ROAD + 4], pk.linear_matrix(rc)
     while k < k_end:
         n[pk.N_STEP] = k            # where an exception from the step leaves the run
         stamp = k * dt_ns
-        _law_command(laws[0], gains, s[pk.S_X:pk.S_X + pk.N_RIDE], stamp, law_counts, u_cmd,
-                     scratch)
+        _law_command(law, gains, x, stamp, law_counts, u_cmd, scratch)
         _actuate(u_cmd, u_limit, u_faults, u_starts, u_stuck, u_applied, u_counts, stamp, scratch)
         if model != 0:
             brake_now = brake[0] if stamp >= brake[1] else 0.0
-            law_counts[1] += _yaw_and_fdd(yaw, use_fdd, fdd, k, float(stamp),
-                                          s[pk.S_H:pk.S_H + pk.N_HANDLING], steer, mu, brake_now,
-                                          t_cmd)
+            law_counts[1] += _yaw_and_fdd(yaw, use_fdd, fdd, k, float(stamp), h, steer, mu,
+                                          brake_now, t_cmd)
             if brake[0] > 0.0 and stamp >= brake[1]:
                 for c in range(4):
                     t_cmd[c] = t_cmd[c] - brake[0]
@@ -190,12 +190,11 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, yaw, use_fdd, f
             else:
                 code = pk.handling_step(s, t_applied, steer, mu, rc, hc, hw, n)
         else:
-            code = pk.ride_step(s, u_applied, heights[k + 1], distances[k], distances[k + 1], rc,
-                                road, n)
+            code = pk.ride_step(s, x, w0, u_applied, heights[k + 1], distances[k],
+                                distances[k + 1], linear, rc, road, n, x_next)
         k += 1
         if code != pk.OK:
             return k, code
-        h = s[pk.S_H:pk.S_H + pk.N_HANDLING]
         distance = s[pk.S_DISTANCE]
         if model != 0:
             if driver == DRIVER_PURSUIT:
