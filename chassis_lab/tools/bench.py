@@ -95,13 +95,16 @@ print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
 
 def offline_memory():
     """Peak resident memory (bytes) of an offline run in a fresh process for each duration of
-    :data:`MEMORY_RUN`, and the growth per simulated step between the two."""
+    :data:`MEMORY_RUN`, and the growth per simulated step between the two; after a short run
+    that fills numba's cache, whose compile peaks at twice a run's memory (575 MB against
+    263 MB here, in the first bench after a fresh install)."""
     name, durations = MEMORY_RUN
     peaks = {}
-    for duration in durations:
+    for duration in (0.01,) + durations:
         out = subprocess.run([sys.executable, '-c', _MEMORY_SCRIPT, name, str(duration)],
                              capture_output=True, text=True, check=True)
         peaks[duration] = int(out.stdout.split()[-1])
+    del peaks[0.01]
     (d0, p0), (d1, p1) = sorted(peaks.items())
     return {'scenario': name, 'peak_bytes': {str(d): p for d, p in peaks.items()},
             'bytes_per_step': (p1 - p0) / ((d1 - d0) / 1e-3)}
