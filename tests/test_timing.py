@@ -162,3 +162,28 @@ def test_the_machine_falls_short_only_where_every_empty_timer_run_missed_too():
     assert empty_timer_text(timer(bad, good, dict(good, missed_periods=3)), 5.0) == (
         'an empty timer alone at 500 Hz (SCHED_FIFO 10), 3 runs of 5 s: jitter p99 120 us–900 us, '
         'missed 0–3 periods: the timing margins held in 1 of 3')
+
+
+def test_the_shortfall_names_each_rates_missed_margins_beside_the_round_trip():
+    """bench's why: at 1 kHz timing and latency missed, at 250 Hz only the recording's latency
+    (1.6 ms > 1.5 ms), 100 Hz held; the bare round trip's p99 read as a span."""
+    from chassis_lab.tools.bench import shortfall_text
+    good = {'jitter_p99_us': 100.0, 'missed_periods': 0, 'latency_p99_us': 800.0, 'unanswered': 0}
+    runs = {1000: dict(good, jitter_p99_us=900.0, unanswered=3),
+            250: dict(good, recording={'latency': {'latency_p99_us': 1600.0, 'unanswered': 0}}),
+            100: good}
+    assert shortfall_text(runs, 5.0, {'latency_p99_us': 1234.0}) == (
+        'margins missed: 1000 Hz timing and latency, 250 Hz latency; the bare round trip between '
+        'two processes alone took p99 1.23 ms in this bench (latency target 1.50 ms)')
+    assert shortfall_text(runs, 5.0, {}) == 'margins missed: 1000 Hz timing and latency, 250 Hz latency'
+    assert shortfall_text({100: good}, 5.0, {'latency_p99_us': 1.0}) == ''
+
+
+def test_the_bare_round_trip_times_each_of_its_trips():
+    """Every one of the 3000 trips timed; their mean (the run's wall over its trips) lies
+    between the fastest possible and the slowest one."""
+    from chassis_lab.tools.bench import ROUND_TRIPS, round_trip_rate
+    r = round_trip_rate()
+    assert r['round_trips'] == r['answered'] == ROUND_TRIPS
+    assert 0.0 < r['latency_p50_us'] <= r['latency_p99_us'] <= r['latency_max_us']
+    assert 1e6 / r['round_trips_per_s'] <= r['latency_max_us']

@@ -9,10 +9,13 @@ import sys
 import tempfile
 import time
 
+import numpy as np
+
 from ..config import Scenario, config_dir
 from ..core.simulate import run
 from ..core.params import ParameterError
-from ..core.timing import RECORDED_LATENCY, duration_text, latency_text, period_stats, plural
+from ..core.timing import (RECORDED_LATENCY, duration_text, latency_summary, latency_text,
+                           period_stats, plural)
 from .graph import check_rt_priority, domain_or_free, isolated_env, set_scheduling
 from .offline import offline_setup
 
@@ -250,9 +253,10 @@ def round_trip_rate(domain_id=None):
     executor.add_node(node)
     qos = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(JointState, 'bench/ping', qos)
-    count = [0]
+    count, arrivals = [0], []
 
     def on_pong(msg):
+        arrivals.append(time.perf_counter())
         count[0] += 1
         if count[0] < ROUND_TRIPS:
             pub.publish(msg)
@@ -275,7 +279,8 @@ def round_trip_rate(domain_id=None):
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-    return {'round_trips': count[0], 'round_trips_per_s': count[0] / wall}
+    return {'round_trips': count[0], 'round_trips_per_s': count[0] / wall,
+            **latency_summary(np.diff([start] + arrivals))}
 
 
 def echo_main():
@@ -391,7 +396,9 @@ def main(args):
     print(f"offline peak memory ({mem['scenario']}): " + ', '.join(
         f"{float(d):g} s: {p / 1e6:.0f} MB" for d, p in mem['peak_bytes'].items())
         + f"; {mem['bytes_per_step']:.0f} bytes per 1 ms step (target: not growing with the run)")
-    print(f"rclpy round trip:    {rt['round_trips_per_s']:8.0f} /s between two processes")
+    print(f"rclpy round trip:    {rt['round_trips_per_s']:8.0f} /s between two processes"
+          + (f" (one trip p50 {duration_text(rt['latency_p50_us'])}, p99 "
+             f"{duration_text(rt['latency_p99_us'])})" if 'latency_p99_us' in rt else ''))
     print(f"lockstep graph 1 ms: {lock['real_time_factor']:8.2f}x real time ({lock['steps_per_s']:.0f} "
           f"steps/s = {results['lockstep_vs_round_trip']:.2f} of the bare round-trip rate)")
     print('                     CPU ' + ', '.join(f'{k} {v:.0f} %' for k, v in lock['cpu_percent'].items()))
@@ -457,6 +464,9 @@ def main(args):
         print('  highest rate the whole graph holds with the 1 kHz margins: ' +
               (f"{held['rate_hz']} Hz" if held['rate_hz'] else
                f"none of 1000, {', '.join(map(str, FALLBACK_HZ))} Hz"))
+        why = shortfall_text(held['runs'], args.duration, results['rclpy_round_trip'])
+        if why:
+            print('  ' + why)
         short = machine_short_of(held['runs'], args.duration)
         if short:
             print(f"  at {', '.join(map(str, short))} Hz an empty timer alone missed the timing "
@@ -488,6 +498,26 @@ def machine_short_of(runs, duration):
     return [rate for rate, r in runs.items()
             if not margins_held(r, duration, rate)[0] and 'empty_timer' in r
             and not any(margins_held(t, duration, rate)[0] for t in r['empty_timer']['runs'])]
+
+
+def shortfall_text(runs, duration, round_trip):
+    """Which margins each rate of ``runs`` ({rate: graph run}) missed, beside the bare round
+    trip's p99 (``round_trip``, :func:`round_trip_rate`): an answer from a node in another
+    process takes at least one such trip, however low the rate. '' where every rate held."""
+    missed = []
+    for rate, r in runs.items():
+        names = [name for name, held in zip(('timing', 'latency'), margins_held(r, duration, rate))
+                 if not held]
+        if names:
+            missed.append(f"{rate} Hz {' and '.join(names)}")
+    if not missed:
+        return ''
+    text = 'margins missed: ' + ', '.join(missed)
+    if 'latency_p99_us' in round_trip:
+        text += (f"; the bare round trip between two processes alone took p99 "
+                 f"{duration_text(round_trip['latency_p99_us'])} in this bench (latency target "
+                 f"{duration_text(LATENCY_P99_US)})")
+    return text
 
 
 def margins_held(r, duration, rate):

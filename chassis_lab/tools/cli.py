@@ -252,7 +252,7 @@ def build_parser():
         description='Measure, on this machine, and print each figure beside its target: the '
         'offline runner (ride + LQR, handling, full car, the whole graph\'s scenario) as '
         'real-time factors, its peak memory against simulated time, the bare rclpy round-trip '
-        'rate between two processes (the yardstick of the graph), the lockstep ride graph '
+        'rate between two processes and one trip\'s p50 and p99 (the yardstick of the graph), the lockstep ride graph '
         'unrecorded and recorded and the whole graph recorded, each also composed (--compose) '
         'and the whole graph also under real-time scheduling (--rt-priority) (each as a share of '
         'that round-trip rate, with every node\'s CPU), analysis read-back, and real time at '
@@ -261,13 +261,13 @@ def build_parser():
         'plant times it and from the recording, an answer\'s receipt minus its state\'s '
         'sending; the target holds where both meet it); where that misses the 1 kHz '
         'margins, at 500, 250 and 100 Hz in turn until one holds them: the highest rate this '
-        'machine holds. Beside each 1 kHz run and each rate tried, an empty timer alone at that '
+        'machine holds, and the margins each rate missed beside the bare round trip\'s p99 (an '
+        'answer from another process takes at least one such trip). Beside each 1 kHz run and each rate tried, an empty timer alone at that '
         'rate under the same scheduling, three times: what the machine\'s own timing gives a '
         'node with no work then; a rate the graph misses where every one of those runs missed '
         'too is named as one where the machine falls short. Takes about six minutes at the '
         'machine\'s normal speed (a minute more for each rate tried; up to 12 on a slow day); '
-        'keep the '
-        'machine otherwise idle.')
+        'keep the machine otherwise idle.')
     bench.add_argument('--duration', type=checks.bench_duration, default=5.0,
                        help='simulated seconds per graph measurement (default 5)')
     bench.add_argument('--rt-priority', type=checks.bench_rt_priority,
