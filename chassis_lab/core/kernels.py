@@ -257,7 +257,8 @@ def product_into(A, first, x, out, add):
     """out = A[:, first:first + len(x)] x, each row summed left to right from 0.0 (then added
     to ``out`` when ``add``); 14 rows at a time (the ride model's), then 4, so that their sums run
     side by side: each row's sum is one chain of dependent additions, and 14 of them at once keep
-    the CPU's adders busy (docs/performance.md: with 4, the ride + LQR run is about 1.2× slower)."""
+    the CPU's adders busy (with the ride step's views made once a run, it took ride + LQR from
+    1 725× to 2 099× real time: docs/performance.md)."""
     rows, n = A.shape[0], len(x)
     # Not `while r + 14 <= rows`: LLVM computes that loop's trip count with a 128-bit division,
     # whose helper (__udivti3) numba's linker cannot find ("LLVM ERROR: Symbol not found").
