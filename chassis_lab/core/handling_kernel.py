@@ -246,16 +246,23 @@ def _wheel_forces(x, cos_s, sin_s, c, w, i, v_cg, moved):
         f_x = _mf_force(w[i, T_BX], c[LONG], w[i, T_EX], w[i, T_SX], kappa)
         f_y = w[W_FY, i]
     elif pure and thesis and moved == MOVED_STEER:      # κ (of v_cg and ω), so F_x, as before
-        alpha = -math.atan(across / _maximum(along, floor))
+        alpha = _slip_angle(along, across, floor)
         f_x = w[W_FX, i]
         f_y = _mf_force(w[i, T_BY], c[LAT], w[i, T_EY], w[i, T_SY], alpha)
     else:
-        alpha = -math.atan(across / _maximum(along, floor))
+        alpha = _slip_angle(along, across, floor)
         kappa = _slip_ratio(x[3 + i], rolling, R_w, floor)
         f_x, f_y = _tyre_fx_fy(kappa, alpha, w, i, c)
     w[W_FX, i], w[W_FY, i] = f_x, f_y
     w[W_FXB, i] = f_x * cos_d - f_y * sin_d
     w[W_FYB, i] = f_x * sin_d + f_y * cos_d
+
+
+@_jit
+def _slip_angle(along, across, floor):
+    """A wheel's α of its contact point's speeds along and across its heading
+    (handling.tyre_state)."""
+    return -math.atan(across / _maximum(along, floor))
 
 
 @_jit
