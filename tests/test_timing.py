@@ -65,6 +65,8 @@ def test_spans_read_in_the_unit_that_fits_them():
     slow = {**latency_summary([1.9] * 3), 'unanswered': 2}
     assert latency_text(slow) == ('state -> command latency p50 1.90 s p99 1.90 s, '
                                   '2 answers missing')
+    assert latency_text(dict(slow, unanswered=1)).endswith(', 1 answer missing')
+    assert latency_text({'unanswered': 1}) == 'state -> command latency: no answer timed, 1 answer missing'
 
 
 def test_answer_times_count_late_answers_and_missing_ones():

@@ -143,10 +143,10 @@ def latency_text(stats, what='state -> command latency'):
     """``what`` and the p50, p99 and answers missing of a :func:`latency_summary` (with
     ``unanswered``), on one line."""
     if 'latency_p99_us' not in stats:
-        return f"{what}: no answer timed, {stats.get('unanswered', 0)} answers missing"
+        return f"{what}: no answer timed, {plural(stats.get('unanswered', 0), 'answer')} missing"
     return (f"{what} p50 {duration_text(stats['latency_p50_us'])} p99 "
             f"{duration_text(stats['latency_p99_us'])}, "
-            f"{stats.get('unanswered', 0)} answers missing")
+            f"{plural(stats.get('unanswered', 0), 'answer')} missing")
 
 
 def _spread_us(seconds, name):
