@@ -164,6 +164,8 @@ def ride_step(s, x, w0, u, w1, s0, s1, linear, rc, road, n, out):
     with forces ``u``; as :func:`full_step` otherwise. ``x`` and ``w0`` are the views of ``s``'s
     ride state and road heights, ``linear`` the matrix [Φ Γ_u Γ_0 Γ_1 Γ_c] of ``rc``, ``out``
     N_RIDE floats of scratch: made once by the caller, not in each of a run's steps."""
+    # The linear car's step called here, not through _ride_step, which does the same: through
+    # it (the matrix passed in) the ride + LQR run was 11-15 % slower, interleaved A/B.
     if rc[C_NONLINEAR] == 0.0:
         linear_step(linear, x, u, w0, w1, NO_COUPLING, out)
     else:
