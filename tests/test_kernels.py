@@ -245,7 +245,8 @@ def test_linear_step_sums_each_row_left_to_right_and_agrees_with_blas_to_roundin
 @pytest.mark.parametrize('rows', [1, 3, 4, 13, 14, 15, 18, 28, 33])
 def test_product_into_sums_every_row_left_to_right_in_its_blocks_of_14_4_and_1(rows):
     """Whichever block a row falls in (14 rows at a time, then 4, then one), it is summed left to
-    right from 0.0 over columns first.. and, with ``add``, added to what ``out`` held."""
+    right from 0.0 over the columns from ``first`` on and, with ``add``, added to what ``out``
+    held."""
     rng = np.random.default_rng(rows)
     for n in (0, 1, 5, 14):
         A = rng.normal(size=(rows, n + 3)) * rng.choice([1e-3, 1.0, 1e3], size=(rows, 1))
