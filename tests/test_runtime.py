@@ -122,6 +122,26 @@ def test_a_node_with_a_client_spins_through_rclpys_path(context, monkeypatch):
     node.destroy_node()
 
 
+def test_rclpys_path_too_never_waits_blindly_forever(context):
+    """A plain rclpy node (QoS event handlers: rclpy's path) with nothing to do: spin_once()
+    without a timeout still comes back, so that the executor looks whether the context has
+    been shut down. rclpy's signal thread can wake a wait before it has shut the context down
+    (a bench echo node once outlived SIGINT that way, 4 runs in 20 here)."""
+    node = rclpy.create_node('plain_idle', context=context)
+    executor = LeanExecutor(context=context)
+    executor.add_node(node)
+    executor.spin_once(timeout_sec=0.1)     # the first wait, on rclpy's path since the node changed
+    thread = threading.Thread(target=executor.spin_once)
+    thread.start()
+    thread.join(timeout=3 * runtime.SHUTDOWN_POLL + 2.0)
+    came_back = not thread.is_alive()
+    executor.wake()                         # frees a wait that did not come back
+    thread.join(timeout=5)
+    executor.shutdown()
+    node.destroy_node()
+    assert came_back
+
+
 _BUSY_NODE = '''
 import sys, time
 from chassis_lab.nodes.runtime import LeanNode, NodeEntry, run_nodes
@@ -175,3 +195,48 @@ def test_a_warning_now_and_then_is_logged_once_a_period_per_key(context, capfd):
     err = capfd.readouterr().err
     assert err.count('first kind') == 2 and err.count('second kind') == 1
     assert '[WARN]' in err
+
+
+_SLOW_START_NODE = r'''
+import sys, time
+import rclpy
+from chassis_lab.nodes.runtime import LeanNode, NodeEntry, run_nodes
+phase = sys.argv[1]
+real_init = rclpy.init
+def slow_init(**kwargs):              # a slow machine's start-up, made long enough to aim at
+    if phase == 'init':
+        print('starting', flush=True)
+        time.sleep(0.5)
+    real_init(**kwargs)
+rclpy.init = slow_init
+def build():
+    if phase == 'build':
+        print('starting', flush=True)
+        time.sleep(0.5)
+    return LeanNode('slow_start_node')
+run_nodes([NodeEntry('slow_start_node', build, ())])
+'''
+
+
+@pytest.mark.parametrize('phase, sig', [('init', 'SIGINT'), ('build', 'SIGINT'),
+                                        ('build', 'SIGTERM')])
+def test_a_signal_while_a_node_starts_ends_it_cleanly_once_it_has_started(phase, sig):
+    """Ctrl-C or SIGTERM before rclpy's handlers are in place (``phase`` init) or while the
+    nodes are built (build) waits until start-up is over and then ends the node as it would a
+    running one (exit 0), rather than being lost (the node then runs on) or failing the
+    building of the node (a traceback)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    proc = subprocess.Popen([sys.executable, '-c', _SLOW_START_NODE, phase], env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        assert proc.stdout.readline().strip() == 'starting'
+        proc.send_signal(getattr(signal, sig))
+        out, _ = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0 and 'Traceback' not in out, out

@@ -20,6 +20,7 @@ from rclpy.subscription import Subscription
 from rclpy.utilities import timeout_sec_to_nsec
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions, install_signal_handlers
 
 from .. import msgs_util as mu
 
@@ -151,6 +152,12 @@ class LeanExecutor(SingleThreadedExecutor):
 
     def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False):
         plan = self._plan()
+        # Never blindly forever, on either path: rclpy's signal thread can wake a wait before it
+        # has shut the context down, and nothing may wake it again (a container of idle
+        # controllers once outlived SIGTERM that way, and a bench echo node SIGINT); each look
+        # costs microseconds.
+        if not isinstance(timeout_sec, TimeoutObject):    # (spin_until_future_complete: finite)
+            timeout_sec = SHUTDOWN_POLL if timeout_sec is None else min(timeout_sec, SHUTDOWN_POLL)
         if (self._tasks or isinstance(timeout_sec, TimeoutObject)
                 or any(map(self.can_execute, plan.others))):
             return super()._spin_once_impl(timeout_sec, wait_condition)
@@ -168,11 +175,7 @@ class LeanExecutor(SingleThreadedExecutor):
             wait_set.add_service(handle)
         for guard in plan.guards:
             wait_set.add_guard_condition(guard.handle)
-        # Never blindly forever: rclpy's signal thread can wake this wait before it has shut the
-        # context down, and nothing may wake it again (a container of idle controllers once
-        # outlived SIGTERM that way); each look costs microseconds.
-        wait_set.wait(timeout_sec_to_nsec(SHUTDOWN_POLL if timeout_sec is None
-                                          else min(timeout_sec, SHUTDOWN_POLL)))
+        wait_set.wait(timeout_sec_to_nsec(timeout_sec))
         if self._is_shutdown:
             return
         if not self._context.ok():
@@ -239,20 +242,45 @@ class NodeEntry:
     refused: tuple
 
 
-def _shut_down_by_rclpy(signum, frame):
-    """SIGINT's Python handler in a node: nothing (rclpy's own ends the spinning)."""
+class _StopSignals:
+    """SIGINT's and SIGTERM's Python handler in a node. While the node starts, one that comes is
+    kept (:attr:`asked`) and sent again once rclpy's own handlers are in place (:meth:`started`):
+    before them a Ctrl-C would be lost (the node then ran on), and theirs, once there, shut the
+    context down under a factory still building its node (which then fails with a traceback).
+    Afterwards: nothing. rclpy's handler shuts the context down (spinning then ends) and calls
+    this one; Python's default raises KeyboardInterrupt wherever the code is, e.g. in the middle
+    of the recorder writing a chunk (which lost the end of a recording once).
+
+    Threads that numpy and numba start at import take signals too, so blocking them in the
+    main thread would not hold them back.
+    """
+
+    def __init__(self):
+        self.asked, self.installed = None, False
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self)
+
+    def __call__(self, signum, frame):
+        if not self.installed:
+            self.asked = signum
+
+    def started(self):
+        """Put rclpy's handlers in place (they call this one's after theirs) and send again a
+        signal that came before."""
+        install_signal_handlers(SignalHandlerOptions.ALL)
+        self.installed = True
+        if self.asked is not None:
+            os.kill(os.getpid(), self.asked)
 
 
 def start_nodes(entries, args=None):
-    """rclpy.init, then each entry's ``factory()`` in order; a refused parameter prints
-    ``name: error: ...`` and exits with code 2. The process ends with the launcher that started
-    it (:func:`end_with_parent`)."""
+    """rclpy.init, then each entry's ``factory()`` in order: (the nodes, their
+    :class:`_StopSignals`, whose ``started()`` the caller calls once it spins them). A refused
+    parameter prints ``name: error: ...`` and exits with code 2. The process ends with the
+    launcher that started it (:func:`end_with_parent`)."""
     end_with_parent('+'.join(e.name for e in entries))
-    # rclpy's handler shuts the context down (spinning then ends) and calls the Python handler
-    # it found; Python's default raises KeyboardInterrupt wherever the code is, e.g. in the middle
-    # of the recorder writing a chunk (which lost the end of a recording once). This one does not.
-    signal.signal(signal.SIGINT, _shut_down_by_rclpy)
-    rclpy.init(args=args)
+    stop_signals = _StopSignals()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
     for entry in entries:
         try:
@@ -268,7 +296,7 @@ def start_nodes(entries, args=None):
     # Everything built so far (modules, numba's code, the nodes) lives to the end: out of the
     # collector's sight, so that its full collections do not scan it in the middle of a run.
     gc.freeze()
-    return nodes
+    return nodes, stop_signals
 
 
 #: s a container spins its other nodes after the plant's run has ended
@@ -281,12 +309,13 @@ def run_nodes(entries, args=None):
     exit with it, after :data:`LINGER` s more for the other nodes; 130 when interrupted before)
     or, without one, until SIGINT/SIGTERM (exit 0).
     On the way out every node's ``close()`` is called, also when spinning failed."""
-    nodes = start_nodes(entries, args)
+    nodes, stop_signals = start_nodes(entries, args)
     ender = next((n for n in nodes if hasattr(n, 'done')), None)
     ending = ender.done if ender is not None else None
     executor = LeanExecutor()
     for node in nodes:
         executor.add_node(node)
+    stop_signals.started()
     code = 0
     try:
         if ending is None:
