@@ -148,6 +148,37 @@ def test_nodes_end_when_the_launcher_is_killed(tmp_path):
     assert not processes_mentioning(str(out))
 
 
+def test_the_bench_echo_ends_when_the_bench_is_killed():
+    """``chassis-lab bench``'s round trip runs an echo node in a process of its own: killed
+    mid-measurement (SIGKILL: no clean-up of its own), the bench leaves it behind no more than
+    the launcher leaves its nodes."""
+    import sys
+    bench = subprocess.Popen(
+        [sys.executable, '-c', 'import sys; from chassis_lab.tools.bench import round_trip_rate; '
+         'round_trip_rate(int(sys.argv[1]))', domain()], stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL, start_new_session=True)
+    children = f'/proc/{bench.pid}/task/{bench.pid}/children'
+    deadline, echo = time.monotonic() + 60, None
+    while echo is None and time.monotonic() < deadline:
+        pids = open(children).read().split() if os.path.exists(children) else []
+        echo = next((int(p) for p in pids if b'echo' in open(f'/proc/{p}/cmdline', 'rb').read()),
+                    None)
+        time.sleep(0.1)
+    assert echo is not None
+    time.sleep(1.0)
+    os.kill(bench.pid, signal.SIGKILL)
+    bench.wait(timeout=10)
+    try:
+        deadline = time.monotonic() + 15
+        while echo in processes_mentioning('chassis_lab.tools.bench echo') and \
+                time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert echo not in processes_mentioning('chassis_lab.tools.bench echo')
+    finally:
+        if echo in processes_mentioning('chassis_lab.tools.bench echo'):
+            os.kill(echo, signal.SIGKILL)
+
+
 def test_realtime_run_outlives_a_killed_controller_and_reports_passive_actuators(tmp_path):
     """Real time: a controller killed mid-run does not end the run; the plant's actuators turn
     passive after command_timeout, its diagnostics say so at level WARN naming the topic, the

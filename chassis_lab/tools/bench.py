@@ -16,7 +16,8 @@ from ..core.simulate import run
 from ..core.params import ParameterError
 from ..core.timing import (RECORDED_LATENCY, duration_text, latency_summary, latency_text,
                            period_stats, plural)
-from .graph import check_rt_priority, domain_or_free, isolated_env, set_scheduling
+from .graph import (check_rt_priority, domain_or_free, ending_with_us, isolated_env,
+                    set_scheduling)
 from .offline import offline_setup
 
 ROUND_TRIPS = 3000
@@ -173,7 +174,8 @@ def empty_timer(rate, duration, domain_id=None, rt_priority=0):
     """
     domain = domain_or_free(domain_id)
     proc = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.bench', 'ticker', str(rate),
-                             str(duration)], env=isolated_env(domain), stdout=subprocess.PIPE,
+                             str(duration)], env=ending_with_us(isolated_env(domain)),
+                            stdout=subprocess.PIPE,
                             stdin=subprocess.DEVNULL, text=True, start_new_session=True)
     try:
         if rt_priority:     # at once: the interpreter has not started its threads yet
@@ -244,8 +246,9 @@ def round_trip_rate(domain_id=None):
     domain = domain_or_free(domain_id)
     env = isolated_env(domain)
     os.environ.update({k: env[k] for k in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID')})
-    echo = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.bench', 'echo'], env=env,
-                            stdin=subprocess.DEVNULL, start_new_session=True)
+    echo = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.bench', 'echo'],
+                            env=ending_with_us(env), stdin=subprocess.DEVNULL,
+                            start_new_session=True)
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node('bench_ping', context=context)
@@ -275,7 +278,11 @@ def round_trip_rate(domain_id=None):
         wall = time.perf_counter() - start
     finally:
         echo.send_signal(signal.SIGINT)
-        echo.wait(timeout=10)
+        try:
+            echo.wait(timeout=10)
+        except subprocess.TimeoutExpired:   # not left behind, whatever became of it
+            echo.kill()
+            echo.wait()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)

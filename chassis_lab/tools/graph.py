@@ -31,6 +31,12 @@ def isolated_env(domain_id):
     return env
 
 
+def ending_with_us(env):
+    """``env`` with this process's id, for a node process that is to end when this one does,
+    even killed (``runtime.end_with_parent``)."""
+    return dict(env, **{PARENT_ENV: str(os.getpid())})
+
+
 def pick_domain_id(avoid=()):
     """A domain id in 0–101 other than the ones to avoid (e.g. the caller's own)."""
     choices = [d for d in range(102) if str(d) not in {str(a) for a in avoid}]
@@ -111,8 +117,7 @@ class NodeProcesses:
             cmd += ['--params-file', str(path)]
         cmd += list(ros_args)
         log = open(self.log_dir / f'{name}.log', 'w')
-        env = dict(self.env, **{PARENT_ENV: str(os.getpid())})
-        proc = self.procs[name] = subprocess.Popen(cmd, env=env, stdout=log,
+        proc = self.procs[name] = subprocess.Popen(cmd, env=ending_with_us(self.env), stdout=log,
                                                    stderr=subprocess.STDOUT,
                                                    stdin=subprocess.DEVNULL, start_new_session=True)
         log.close()
