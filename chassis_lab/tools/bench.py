@@ -175,8 +175,8 @@ def empty_timer(rate, duration, domain_id=None, rt_priority=0):
     domain = domain_or_free(domain_id)
     proc = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.bench', 'ticker', str(rate),
                              str(duration)], env=ending_with_us(isolated_env(domain)),
-                            stdout=subprocess.PIPE,
-                            stdin=subprocess.DEVNULL, text=True, start_new_session=True)
+                            stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
+                            start_new_session=True)
     try:
         if rt_priority:     # at once: the interpreter has not started its threads yet
             set_scheduling(proc.pid, rt_priority)
