@@ -156,7 +156,8 @@ def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
     state's sending (publish time, the send time on this machine's clock): as recomputed here
     from the file read by the mcap library, and at least the two periods the controller waited
     (matched to the wrong state, it would be about none); only the answer to the state before
-    the last is missing."""
+    the last is missing. Timed to the answers' sending (publish time) instead, each is no later
+    than at its receipt, and still the two periods."""
     import json
     import struct
     import time
@@ -189,16 +190,20 @@ def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
     out = json.loads(stats.read_text())
     assert out['latency_p50_us'] > 5000.0                # more than one 5 ms period
     assert out['answered'] >= 150 and out['unanswered'] == 0     # the last ones on their way
-    recorded = load_run(recording).answer_latency
+    run = load_run(recording)
+    recorded = run.answer_latency
     assert set(recorded) == {'/suspension/force_cmd', 'all'}
     answers = recorded['/suspension/force_cmd']
     first = {'/vehicle/state': {}, '/suspension/force_cmd': {}}
+    sent = {}
     with open(recording, 'rb') as f:
         for _, channel, m in make_reader(f).iter_messages(topics=list(first)):
             sec, nanosec = struct.unpack_from('<iI', m.data, 4)     # the header stamp
             state = channel.topic == '/vehicle/state'
             first[channel.topic].setdefault(sec * 10**9 + nanosec,
                                             m.publish_time if state else m.log_time)
+            if not state:
+                sent.setdefault(sec * 10**9 + nanosec, m.publish_time)
     states, commands = first['/vehicle/state'], first['/suspension/force_cmd']
     assert began_ns < min(states.values()) and max(states.values()) < time.time_ns()
     timed = sorted(states)[1:-1]                        # not the handshake's, not the last
@@ -209,6 +214,15 @@ def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
     assert answers['latency_p50_us'] == pytest.approx(np.percentile(lags, 50))
     assert answers['latency_p99_us'] == pytest.approx(np.percentile(lags, 99))
     assert answers['latency_p50_us'] > 7500.0           # two periods, give or take their jitter
+    # to the answers' sending: the controller's own wait of two periods, before its answers'
+    # delivery to the recorder
+    sending = run.answer_sending['/suspension/force_cmd']
+    waits = [(sent[k] - states[k]) * 1e-3 for k in timed if k in commands]
+    assert all(0 < w <= lag for w, lag in zip(waits, lags))
+    assert sending['answered'] == len(waits) and sending['unanswered'] == 1
+    assert sending['latency_p50_us'] == pytest.approx(np.percentile(waits, 50))
+    assert sending['latency_p99_us'] == pytest.approx(np.percentile(waits, 99))
+    assert sending['latency_p50_us'] > 7500.0
 
 
 def test_bad_parameter_exits_with_its_name(tmp_path):

@@ -72,6 +72,9 @@ class AnswerTimes:
 #: What :func:`recorded_latency` measures, in words for the lines that print it.
 RECORDED_LATENCY = ("state -> answer latency from the recording (an answer's receipt at the "
                     "recorder minus its state's sending)")
+#: The same to the answers' sending (``analysis.RecordedRun.answer_sending``), in words.
+RECORDED_SENDING = ("the same to the answer's sending (its node's own delay: the answer's "
+                    "delivery to the recorder left out)")
 
 
 def recorded_latency(states, answers):

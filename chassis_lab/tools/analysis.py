@@ -18,7 +18,8 @@ from ..bag.writer import cdr_stamp_ns
 from ..core import controllers
 from ..core.params import comma_list
 from ..core.scenario import recorded_values, run_metrics
-from ..core.timing import RECORDED_LATENCY, latency_text, recorded_latency, timing_text
+from ..core.timing import (RECORDED_LATENCY, RECORDED_SENDING, latency_text, recorded_latency,
+                           timing_text)
 from .report import metrics_table
 
 STATE_TOPIC = '/vehicle/state'
@@ -108,6 +109,24 @@ class RecordedRun:
         return [mu.decode_faults(msg) for _, msg in self.recording.decoded(FAULTS_TOPIC)]
 
     @cached_property
+    def _answer_times(self):
+        """(the states' (stamp, publish time) pairs without the first, {answer topic: [(stamp,
+        log time, publish time)]}), or None where :attr:`answer_latency` is None."""
+        if recorded_values(self.plant)['mode'] != 'realtime':
+            return None
+        wanted, stamped = {STATE_TOPIC, *ANSWER_TOPICS}, {}
+        for m in self.recording.messages:       # one pass: a long run holds millions
+            if m.topic in wanted:
+                stamped.setdefault(m.topic, []).append((cdr_stamp_ns(m.data), m.log_ns,
+                                                        m.publish_ns))
+        states = [(stamp, sent) for stamp, _, sent in stamped.pop(STATE_TOPIC)]
+        if all(stamp == sent for stamp, sent in states):
+            return None
+        first = min(stamp for stamp, _ in states)
+        return ([(stamp, t) for stamp, t in states if stamp != first],
+                {t: stamped[t] for t in ANSWER_TOPICS if t in stamped})
+
+    @cached_property
     def answer_latency(self):
         """Real time: ``core.timing.recorded_latency`` of the answers recorded (commands and
         verdicts, on each of :data:`ANSWER_TOPICS` recorded), from the states' send times
@@ -116,19 +135,22 @@ class RecordedRun:
         stamps (chassis_lab's before 2026-12-20). As at the plant, the first state is not
         timed: the plant sends it again and again until every controller has answered (the
         start-up handshake)."""
-        if recorded_values(self.plant)['mode'] != 'realtime':
+        if self._answer_times is None:
             return None
-        wanted, stamped = {STATE_TOPIC, *ANSWER_TOPICS}, {}
-        for m in self.recording.messages:       # one pass: a long run holds millions
-            if m.topic in wanted:
-                time_ns = m.publish_ns if m.topic == STATE_TOPIC else m.log_ns
-                stamped.setdefault(m.topic, []).append((cdr_stamp_ns(m.data), time_ns))
-        states = stamped.pop(STATE_TOPIC)
-        if all(stamp == sent for stamp, sent in states):
+        states, answers = self._answer_times
+        return recorded_latency(states, {t: [(stamp, log) for stamp, log, _ in pairs]
+                                         for t, pairs in answers.items()})
+
+    @cached_property
+    def answer_sending(self):
+        """As :attr:`answer_latency`, to each answer's sending (its publish time) rather than its
+        receipt at the recorder: the answering nodes' own delay, without the answer's delivery
+        (to the recorder, which a busy machine may wake late)."""
+        if self._answer_times is None:
             return None
-        first = min(stamp for stamp, _ in states)
-        return recorded_latency([(stamp, t) for stamp, t in states if stamp != first],
-                                {t: stamped[t] for t in ANSWER_TOPICS if t in stamped})
+        states, answers = self._answer_times
+        return recorded_latency(states, {t: [(stamp, sent) for stamp, _, sent in pairs]
+                                         for t, pairs in answers.items()})
 
     @cached_property
     def context(self):
@@ -239,10 +261,12 @@ def recording_summary(run):
                      "topic had no command newer than `command_timeout` (counted per topic); the "
                      "metrics are those of a car partly without its controllers" +
                      passive_to_the_end(plant, duration))
-    if run.answer_latency is not None:
-        lines.append(f'- {RECORDED_LATENCY}: ' + '; '.join(
-                         latency_text(stats, f'`{topic}`' if topic != 'all' else 'all answers')
-                         for topic, stats in run.answer_latency.items()))
+    for what, latency in ((RECORDED_LATENCY, run.answer_latency),
+                          (RECORDED_SENDING, run.answer_sending)):
+        if latency is not None:
+            lines.append(f'- {what}: ' + '; '.join(
+                latency_text(stats, f'`{topic}`' if topic != 'all' else 'all answers')
+                for topic, stats in latency.items()))
     for name, status in sorted(run.statuses.items()):
         if name == 'recorder_node':
             continue

@@ -14,8 +14,8 @@ import numpy as np
 from ..config import Scenario, config_dir
 from ..core.simulate import run
 from ..core.params import ParameterError
-from ..core.timing import (RECORDED_LATENCY, duration_text, latency_summary, latency_text,
-                           period_stats, plural)
+from ..core.timing import (RECORDED_LATENCY, RECORDED_SENDING, duration_text, latency_summary,
+                           latency_text, period_stats, plural)
 from .graph import (check_rt_priority, domain_or_free, ending_with_us, isolated_env,
                     set_scheduling)
 from .offline import offline_setup
@@ -144,7 +144,8 @@ def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=No
                          'heave_acc_rms': metrics['heave_acc_rms'],
                          'missing_states': info['recording']['missing_states'],
                          'dropped': info['recording']['dropped'],
-                         'latency': (info['recording']['latency'] or {}).get('all')}
+                         'latency': (info['recording']['latency'] or {}).get('all'),
+                         'sending': (info['recording']['sending'] or {}).get('all')}
     plant = info.get('plant', {})
     loop_wall = max(plant.get('wall_s', 1e-9), 1e-9)   # the plant's own loop, without start-up
     result = {'sim_s': duration, 'loop_wall_s': loop_wall, 'real_time_factor': duration / loop_wall,
@@ -557,6 +558,9 @@ def _print_1khz_targets(r, duration, rate=1000):
     recorded = (r.get('recording') or {}).get('latency')
     if recorded is not None:    # the issue's own measure; both are judged
         print("                     " + latency_text(recorded, RECORDED_LATENCY))
+    sending = (r.get('recording') or {}).get('sending')
+    if sending is not None:     # not judged: it tells the recorder's lag from the answers'
+        print("                     " + latency_text(sending, RECORDED_SENDING))
     print(f"                     target latency p99 <= 1500 us, no answer missing: "
           f"{'met' if latency else 'NOT met'}")
 
