@@ -110,21 +110,24 @@ class RecordedRun:
 
     @cached_property
     def _answer_times(self):
-        """(the states' (stamp, publish time) pairs without the first, {answer topic: [(stamp,
-        log time, publish time)]}), or None where :attr:`answer_latency` is None."""
+        """(the states' (stamp, publish time) pairs without the first, {answer topic: (stamp, log
+        time) pairs}, {answer topic: (stamp, publish time) pairs}), or None where
+        :attr:`answer_latency` is None."""
         if recorded_values(self.plant)['mode'] != 'realtime':
             return None
-        wanted, stamped = {STATE_TOPIC, *ANSWER_TOPICS}, {}
+        states, received, sent = [], {}, {}
         for m in self.recording.messages:       # one pass: a long run holds millions
-            if m.topic in wanted:
-                stamped.setdefault(m.topic, []).append((cdr_stamp_ns(m.data), m.log_ns,
-                                                        m.publish_ns))
-        states = [(stamp, sent) for stamp, _, sent in stamped.pop(STATE_TOPIC)]
-        if all(stamp == sent for stamp, sent in states):
+            if m.topic == STATE_TOPIC:
+                states.append((cdr_stamp_ns(m.data), m.publish_ns))
+            elif m.topic in ANSWER_TOPICS:
+                stamp = cdr_stamp_ns(m.data)
+                received.setdefault(m.topic, []).append((stamp, m.log_ns))
+                sent.setdefault(m.topic, []).append((stamp, m.publish_ns))
+        if all(stamp == sent_ns for stamp, sent_ns in states):
             return None
         first = min(stamp for stamp, _ in states)
         return ([(stamp, t) for stamp, t in states if stamp != first],
-                {t: stamped[t] for t in ANSWER_TOPICS if t in stamped})
+                *({t: times[t] for t in ANSWER_TOPICS if t in times} for times in (received, sent)))
 
     @cached_property
     def answer_latency(self):
@@ -135,22 +138,16 @@ class RecordedRun:
         stamps (chassis_lab's before 2026-12-20). As at the plant, the first state is not
         timed: the plant sends it again and again until every controller has answered (the
         start-up handshake)."""
-        if self._answer_times is None:
-            return None
-        states, answers = self._answer_times
-        return recorded_latency(states, {t: [(stamp, log) for stamp, log, _ in pairs]
-                                         for t, pairs in answers.items()})
+        times = self._answer_times
+        return None if times is None else recorded_latency(times[0], times[1])
 
     @cached_property
     def answer_sending(self):
         """As :attr:`answer_latency`, to each answer's sending (its publish time) rather than its
         receipt at the recorder: the answering nodes' own delay, without the answer's delivery
         (to the recorder, which a busy machine may wake late)."""
-        if self._answer_times is None:
-            return None
-        states, answers = self._answer_times
-        return recorded_latency(states, {t: [(stamp, sent) for stamp, _, sent in pairs]
-                                         for t, pairs in answers.items()})
+        times = self._answer_times
+        return None if times is None else recorded_latency(times[0], times[2])
 
     @cached_property
     def context(self):
