@@ -122,6 +122,37 @@ def test_a_node_with_a_client_spins_through_rclpys_path(context, monkeypatch):
     node.destroy_node()
 
 
+def test_the_nodes_of_a_process_are_called_in_the_order_they_were_added(context):
+    """rclpy keeps an executor's nodes in a set; five nodes that hear one message in the same
+    wake-up are called in the order they were added (a random order matches in 1 run of 120)."""
+    executor = LeanExecutor(context=context)
+    names = ['order_e', 'order_b', 'order_d', 'order_a', 'order_c']
+    called, nodes = [], []
+    for name in names:
+        node = LeanNode(name, context=context)
+        node.create_subscription(String, 'order/topic', lambda m, n=name: called.append(n), 10)
+        executor.add_node(node)
+        nodes.append(node)
+    talker = LeanNode('order_talker', context=context)
+    pub = talker.create_publisher(String, 'order/topic', 10)
+    try:
+        assert executor.get_nodes() == nodes
+        deadline = time.monotonic() + 20
+        while pub.get_subscription_count() < len(names) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        pub.publish(String(data='one'))
+        time.sleep(0.5)                      # delivered to all five before the executor waits
+        while len(called) < len(names) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        assert called == names
+        executor.remove_node(nodes[1])
+        assert executor.get_nodes() == [nodes[0], *nodes[2:]]
+    finally:
+        executor.shutdown()
+        for node in (*nodes, talker):
+            node.destroy_node()
+
+
 def test_rclpys_path_too_never_waits_blindly_forever(context):
     """A plain rclpy node (QoS event handlers: rclpy's path) with nothing to do: spin_once()
     without a timeout still comes back, so that the executor looks whether the context has

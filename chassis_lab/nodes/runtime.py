@@ -114,7 +114,8 @@ class _WaitPlan:
 
 class LeanExecutor(SingleThreadedExecutor):
     """A single-threaded executor that waits once per wake-up and then calls every ready timer,
-    subscription and service of its nodes in place, in that order.
+    subscription and service of its nodes in place, in that order, node by node in the order
+    they were added.
 
     rclpy's SingleThreadedExecutor makes a task of each callback and triggers its own guard
     condition before and after it, so each callback is followed by a second wait that finds
@@ -132,6 +133,16 @@ class LeanExecutor(SingleThreadedExecutor):
 
     _plan_cache = None
 
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._added = []
+
+    def get_nodes(self):
+        """The nodes in the order they were added (rclpy keeps them in a set, whose order is the
+        objects' hashes): a process of several nodes calls their ready callbacks in the order it
+        was given them, the same in every run."""
+        return sorted(super().get_nodes(), key=self._added.index)
+
     def _plan(self):
         plan = self._plan_cache
         if plan is None:
@@ -144,11 +155,16 @@ class LeanExecutor(SingleThreadedExecutor):
 
     def add_node(self, node):
         self._plan_cache = None
-        return super().add_node(node)
+        added = super().add_node(node)
+        if added:
+            self._added.append(node)
+        return added
 
     def remove_node(self, node):
         self._plan_cache = None
         super().remove_node(node)
+        if node in self._added:
+            self._added.remove(node)
 
     def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False):
         plan = self._plan()
