@@ -413,6 +413,9 @@ def test_whole_graph_on_the_full_car_equals_offline(tmp_path, compose):
     assert sorted(map(sorted, info['processes'].values())) == sorted(
         map(sorted, compose or [[n] for n in ('plant_node', 'suspension_lqr_node', 'fdd_node',
                                               'yaw_smc_node')]))
+    if compose:   # a process is given (and calls) its controllers first, then observers, plant
+        assert sorted(info['processes'].values()) == [['suspension_lqr_node', 'plant_node'],
+                                                      ['yaw_smc_node', 'fdd_node']]
     plant, laws, observers = offline_setup(scenario)
     assert sorted(laws) == ['suspension', 'torque'] and list(observers) == ['faults']
     offline = simulate.run(plant, laws, observers=observers)

@@ -198,13 +198,18 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
 def graph_processes(scenario, controllers=None, compose=()):
     """The nodes of a run and their processes: (controller names, the specs of the nodes that
     answer states, observers first (a controller that reads one must find it there), the
-    process groups of :func:`process_groups`); ``controllers`` as in :func:`run_graph`."""
+    process groups of :func:`process_groups`, each with its controllers first: a process calls
+    its nodes in that order, and the plant takes a command in the step it answers, a controller
+    a verdict only in the next); ``controllers`` as in :func:`run_graph`."""
     from ..core.controllers import OBSERVERS, controller_spec
     if controllers is None or isinstance(controllers, str):
         controllers = scenario.controllers(controllers)
-    specs = ([OBSERVERS[name] for name in scenario.observer_names(controllers)]
-             + [controller_spec(name) for name in controllers])
-    return controllers, specs, process_groups(compose, [s.node for s in specs] + [PLANT_NODE])
+    observers = [OBSERVERS[name] for name in scenario.observer_names(controllers)]
+    commanders = [controller_spec(name) for name in controllers]
+    specs = observers + commanders
+    called = [s.node for s in commanders + observers] + [PLANT_NODE]
+    groups = process_groups(compose, [s.node for s in specs] + [PLANT_NODE])
+    return controllers, specs, [sorted(group, key=called.index) for group in groups]
 
 
 def process_groups(compose, nodes):
