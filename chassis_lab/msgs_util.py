@@ -298,26 +298,28 @@ def decode_state(msg):
     n = len(msg.name)
     if not (len(msg.position) == len(msg.velocity) == len(msg.effort) == n):
         raise MessageError(f'vehicle/state arrays must each have {n} entries')
-    # array.array from rclpy, lists from a schema-driven decoder: both become float arrays
-    pos, vel, eff = (np.asarray(a, dtype=float) for a in (msg.position, msg.velocity, msg.effort))
-    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)) and np.all(np.isfinite(eff))):
+    # array.array from rclpy, lists from a schema-driven decoder, views of bytes: one new array
+    # (the snapshot's own: its fields are views of it)
+    values = np.concatenate((msg.position, msg.velocity, msg.effort), dtype=float)
+    pos, vel, eff = values.reshape(3, n)
+    if not np.isfinite(values).all():
         bad = [n for n, p, v, e in zip(msg.name, pos, vel, eff)
                if not (math.isfinite(p) and math.isfinite(v) and math.isfinite(e))]
         raise MessageError(f'vehicle/state has non-finite values at {", ".join(bad)}')
     i = N_DOF if model != 'handling' else 0      # index of body_x
     snap = Snapshot(step=-1, stamp_ns=time_to_ns(msg.header.stamp), distance=float(pos[i]),
-                    speed=float(vel[i]), road=pos[-8:-4].copy(), road_rate=vel[-8:-4].copy(),
-                    mu=eff[-8:-4].copy(), tyre_load=eff[-4:].copy())
+                    speed=float(vel[i]), road=pos[-8:-4], road_rate=vel[-8:-4], mu=eff[-8:-4],
+                    tyre_load=eff[-4:])
     if model != 'handling':
         snap.x = np.concatenate([pos[:N_DOF], vel[:N_DOF]])
-        snap.u = eff[3:N_DOF].copy()
+        snap.u = eff[3:N_DOF]
     if model != 'ride':
         p, v = pos[i + 1:i + 10], vel[i + 1:i + 10]
-        snap.h = np.concatenate([[vel[i], v[0], v[1]], v[5:9], [p[2], p[3], p[1]]])
+        snap.h = np.concatenate([vel[i:i + 3], v[5:9], p[[2, 3, 1]]])
         snap.steer = float(p[4])
         snap.brake = float(eff[i + 5])
-        snap.wheel_angle = p[5:9].copy()
-        snap.torque = eff[i + 6:i + 10].copy()
+        snap.wheel_angle = p[5:9]
+        snap.torque = eff[i + 6:i + 10]
     return snap
 
 
@@ -372,11 +374,11 @@ def decode_corner_command(msg):
         raise MessageError(f'expected 4 names and 4 efforts, got {len(names)} and {len(msg.effort)}')
     if sorted(names) != sorted(CORNER_NAMES):
         raise MessageError(f'names {names} are not fl, fr, rl, rr')
-    effort = np.asarray(msg.effort, dtype=float)
-    if not np.all(np.isfinite(effort)):
-        raise MessageError(f'non-finite effort {effort.tolist()}')
-    values = np.empty(4)
-    values[[_CORNER_INDEX[n] for n in names]] = effort
+    values = np.array(msg.effort, dtype=float)
+    if not np.isfinite(values).all():
+        raise MessageError(f'non-finite effort {values.tolist()}')
+    if names != CORNER_NAMES:
+        values[[_CORNER_INDEX[n] for n in names]] = values.copy()
     return time_to_ns(msg.header.stamp), values
 
 
@@ -402,23 +404,26 @@ def decode_faults(msg):
     saying why not. ``msg`` may be the message's CDR bytes."""
     from .core.fdd import Verdict
     msg = _joint_state_of(msg)
-    names = list(msg.name)
-    if names != FAULT_NAMES:
-        raise MessageError(f'fdd/faults names {names} are not {FAULT_NAMES}')
-    arrays = [np.asarray(a, dtype=float) for a in (msg.position, msg.velocity, msg.effort)]
-    if any(len(a) != 8 for a in arrays) or not all(np.all(np.isfinite(a)) for a in arrays):
+    if list(msg.name) != FAULT_NAMES:
+        raise MessageError(f'fdd/faults names {list(msg.name)} are not {FAULT_NAMES}')
+    if not len(msg.position) == len(msg.velocity) == len(msg.effort) == 8:
         raise MessageError('fdd/faults needs 8 finite positions, velocities and efforts')
-    (residual, alarm), (effectiveness, since), (delivered, _) = (np.split(a, 2) for a in arrays)
-    if not np.all((alarm == 0.0) | (alarm == 1.0)):
-        raise MessageError(f'fdd/faults alarms must be 0 or 1, not {alarm.tolist()}')
-    if np.any((alarm == 1.0) & (since < 0.0)):
-        raise MessageError(f'fdd/faults alarm times must be >= 0 s, not {since.tolist()}')
+    # one array and plain floats: numpy calls on 4-element pieces cost more than their work
+    values = np.concatenate((msg.position, msg.velocity, msg.effort), dtype=float)
+    if not np.isfinite(values).all():
+        raise MessageError('fdd/faults needs 8 finite positions, velocities and efforts')
+    alarm, since = values[4:8].tolist(), values[12:16].tolist()
+    if any(a != 0.0 and a != 1.0 for a in alarm):
+        raise MessageError(f'fdd/faults alarms must be 0 or 1, not {alarm}')
+    if any(a == 1.0 and t < 0.0 for a, t in zip(alarm, since)):
+        raise MessageError(f'fdd/faults alarm times must be >= 0 s, not {since}')
+    effectiveness = values[8:12]
     valid = effectiveness >= 0.0
-    return Verdict(stamp_ns=time_to_ns(msg.header.stamp), residual=residual,
-                   scale=np.full(4, np.nan), alarm=tuple(bool(a) for a in alarm),
-                   since=tuple(round(t * 1e9) if a else None for a, t in zip(alarm, since)),
+    return Verdict(stamp_ns=time_to_ns(msg.header.stamp), residual=values[0:4],
+                   scale=np.full(4, np.nan), alarm=tuple(a == 1.0 for a in alarm),
+                   since=tuple(round(t * 1e9) if a == 1.0 else None for a, t in zip(alarm, since)),
                    effectiveness=np.where(valid, effectiveness, np.nan),
-                   effectiveness_valid=tuple(bool(v) for v in valid), delivered=delivered)
+                   effectiveness_valid=tuple(valid.tolist()), delivered=values[16:20])
 
 
 def yaw_report_msg(stamp_ns, report):
