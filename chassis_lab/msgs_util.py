@@ -44,6 +44,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
@@ -469,88 +470,88 @@ def _attitude(snap):
     return roll, pitch, yaw, roll_rate, pitch_rate, yaw_rate
 
 
-def odom_msg(snap):
+_ODOM_COVARIANCES = (0.0,) * 36
+_FRAME_BLOCKS = {}      # frame ids → their CDR up to the doubles after them
+
+
+def _cdr_doubles_after(stamp_ns, strings, doubles):
+    """CDR of a message that is a header stamp, the strings ``strings`` (frame ids), then only
+    float64 fields (Odometry, Imu): the doubles start at the next 8-aligned offset."""
+    head = _FRAME_BLOCKS.get(strings)
+    if head is None:
+        head = b''.join(map(_cdr_string, strings[:-1])) + _cdr_string(strings[-1], pad=False)
+        head = _FRAME_BLOCKS[strings] = head + b'\x00' * (-(8 + len(head)) % 8)
+    return _CDR_LE + _cdr_time(stamp_ns) + head + struct.pack(f'<{len(doubles)}d', *doubles)
+
+
+def odom_msg(snap, cdr=False):
     """nav_msgs/Odometry: position X, Y (ride: x = distance) and heave z; roll, pitch, yaw;
-    body-frame twist."""
-    msg = Odometry()
-    msg.header.stamp = ns_to_time(snap.stamp_ns)
-    msg.header.frame_id = ODOM_FRAME
-    msg.child_frame_id = BODY_FRAME
+    body-frame twist; covariances 0 (unknown). With ``cdr``, its serialized bytes."""
     roll, pitch, yaw, roll_rate, pitch_rate, yaw_rate = _attitude(snap)
-    position, twist = msg.pose.pose.position, msg.twist.twist
+    x, y, z, v_y, v_z = snap.distance, 0.0, 0.0, 0.0, 0.0
     if snap.h is not None:
-        position.x, position.y = float(snap.h[hm.POS_X]), float(snap.h[hm.POS_Y])
-        twist.linear.y = float(snap.h[hm.VY])
-    else:
-        position.x = snap.distance
-    twist.linear.x = snap.speed
+        x, y, v_y = float(snap.h[hm.POS_X]), float(snap.h[hm.POS_Y]), float(snap.h[hm.VY])
     if snap.x is not None:
-        position.z = float(snap.x[0])
-        twist.linear.z = float(snap.x[N_DOF])
-    q = msg.pose.pose.orientation
-    q.x, q.y, q.z, q.w = _quaternion(roll, pitch, yaw)
-    twist.angular.x, twist.angular.y, twist.angular.z = roll_rate, pitch_rate, yaw_rate
-    return msg
+        z, v_z = float(snap.x[0]), float(snap.x[N_DOF])
+    data = _cdr_doubles_after(
+        snap.stamp_ns, (ODOM_FRAME, BODY_FRAME),
+        (x, y, z, *_quaternion(roll, pitch, yaw), *_ODOM_COVARIANCES,
+         float(snap.speed), v_y, v_z, roll_rate, pitch_rate, yaw_rate, *_ODOM_COVARIANCES))
+    return data if cdr else deserialize_message(data, Odometry)
 
 
-def imu_msg(snap, body_acc=None, planar_acc=(0.0, 0.0)):
+def imu_msg(snap, body_acc=None, planar_acc=(0.0, 0.0), cdr=False):
     """sensor_msgs/Imu at the CG: orientation, angular rates, and specific force (gravity included,
     REP 145) from the body accelerations [z̈, θ̈, φ̈] (None: no ride part) and the planar ones
-    (a_x, a_y) in the body frame."""
+    (a_x, a_y) in the body frame; covariances 0 (unknown). With ``cdr``, its serialized bytes."""
     roll, pitch, yaw, roll_rate, pitch_rate, yaw_rate = _attitude(snap)
-    msg = Imu()
-    msg.header.stamp = ns_to_time(snap.stamp_ns)
-    msg.header.frame_id = BODY_FRAME
-    q = msg.orientation
-    q.x, q.y, q.z, q.w = _quaternion(roll, pitch, yaw)
-    msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = (
-        roll_rate, pitch_rate, yaw_rate)
     # The world-vertical specific force (gravity reaction + heave acceleration) and the planar
     # accelerations, seen in the rolled and pitched body frame.
     up = GRAVITY + (float(body_acc[0]) if body_acc is not None else 0.0)
     a_x, a_y = planar_acc
     cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    msg.linear_acceleration.x = a_x * cp - up * sp
-    msg.linear_acceleration.y = a_x * sr * sp + a_y * cr + up * sr * cp
-    msg.linear_acceleration.z = a_x * cr * sp - a_y * sr + up * cr * cp
-    return msg
+    covariance = _ODOM_COVARIANCES[:9]
+    data = _cdr_doubles_after(
+        snap.stamp_ns, (BODY_FRAME,),
+        (*_quaternion(roll, pitch, yaw), *covariance, roll_rate, pitch_rate, yaw_rate, *covariance,
+         a_x * cp - up * sp, a_x * sr * sp + a_y * cr + up * sr * cp,
+         a_x * cr * sp - a_y * sr + up * cr * cp, *covariance))
+    return data if cdr else deserialize_message(data, Imu)
 
 
-def corner_joint_msg(stamp_ns, position, velocity, effort):
+def corner_joint_msg(stamp_ns, position, velocity, effort, cdr=False):
     """A JointState with one entry per corner fl fr rl rr (vehicle/suspension, vehicle/road)."""
-    return _joint_state(stamp_ns, CORNER_NAMES, position, velocity, effort, BODY_FRAME)
+    return _joint_state(stamp_ns, CORNER_NAMES, position, velocity, effort, BODY_FRAME, cdr=cdr)
 
 
-def road_msg(snap):
+def road_msg(snap, cdr=False):
     """vehicle/road: height (m), rate (m/s) and μ under each wheel."""
-    return corner_joint_msg(snap.stamp_ns, snap.road, snap.road_rate, snap.mu)
+    return corner_joint_msg(snap.stamp_ns, snap.road, snap.road_rate, snap.mu, cdr=cdr)
 
 
-def wheels_msg(snap):
+def wheels_msg(snap, cdr=False):
     """vehicle/wheels: rotation angle (rad), spin ω (rad/s) and applied torque (N·m) per wheel."""
-    return corner_joint_msg(snap.stamp_ns, snap.wheel_angle, snap.h[hm.OMEGA], snap.torque)
+    return corner_joint_msg(snap.stamp_ns, snap.wheel_angle, snap.h[hm.OMEGA], snap.torque, cdr=cdr)
 
 
 TYRE_JOINTS = [f'{c}_{axis}' for c in CORNERS for axis in ('longitudinal', 'lateral', 'normal')]
 
 
-def tyres_msg(snap, tyres):
+def tyres_msg(snap, tyres, cdr=False):
     """vehicle/tyres: per wheel three entries, ``<wheel>_longitudinal`` (position slip ratio κ,
     effort F_x), ``<wheel>_lateral`` (slip angle α in rad, F_y) and ``<wheel>_normal``
     (0, F_z), forces in N in the wheel frame; ``tyres`` a :class:`handling.TyreState`."""
-    msg = JointState()
-    msg.header.stamp = ns_to_time(snap.stamp_ns)
-    msg.header.frame_id = BODY_FRAME
-    msg.name = TYRE_JOINTS
-    msg.position = np.column_stack([tyres.kappa, tyres.alpha, np.zeros(4)]).ravel()
-    msg.velocity = np.zeros(12)
-    msg.effort = np.column_stack([tyres.fx, tyres.fy, snap.tyre_load]).ravel()
-    return msg
+    return _joint_state(snap.stamp_ns, TYRE_JOINTS,
+                        np.column_stack([tyres.kappa, tyres.alpha, np.zeros(4)]).ravel(),
+                        np.zeros(12), np.column_stack([tyres.fx, tyres.fy, snap.tyre_load]).ravel(),
+                        BODY_FRAME, cdr=cdr)
 
 
-def display_messages(plant, snap):
+def display_messages(plant, snap, cdr=False):
     """{topic: message} of the display-rate views of a snapshot, for the plant's model: odom and
-    imu always; suspension with a ride part; wheels and tyres with a handling part; road."""
+    imu always; suspension with a ride part; wheels and tyres with a handling part; road. With
+    ``cdr``, their serialized bytes (what the plant publishes: a Python message's conversion
+    was most of their cost)."""
     out = {}
     body_acc, planar = None, (0.0, 0.0)
     if snap.x is not None:
@@ -559,17 +560,17 @@ def display_messages(plant, snap):
                                             getattr(plant, 'body_moment', None))
         out['vehicle/suspension'] = corner_joint_msg(
             snap.stamp_ns, model.deflection(snap.x), model.deflection_rate(snap.x),
-            model.suspension_forces(snap.x, snap.u))
+            model.suspension_forces(snap.x, snap.u), cdr=cdr)
     if snap.h is not None:
         tyres = hm.tyre_state(snap.h, snap.steer, snap.tyre_load, snap.mu, plant.params,
                               plant.handling.slip)
         planar = (float(np.sum(tyres.fx_body)) / plant.params.m,
                   float(np.sum(tyres.fy_body)) / plant.params.m)
-        out['vehicle/wheels'] = wheels_msg(snap)
-        out['vehicle/tyres'] = tyres_msg(snap, tyres)
-    out['vehicle/odom'] = odom_msg(snap)
-    out['vehicle/imu'] = imu_msg(snap, body_acc, planar)
-    out['vehicle/road'] = road_msg(snap)
+        out['vehicle/wheels'] = wheels_msg(snap, cdr)
+        out['vehicle/tyres'] = tyres_msg(snap, tyres, cdr)
+    out['vehicle/odom'] = odom_msg(snap, cdr)
+    out['vehicle/imu'] = imu_msg(snap, body_acc, planar, cdr)
+    out['vehicle/road'] = road_msg(snap, cdr)
     return out
 
 

@@ -168,3 +168,44 @@ def test_a_description_of_a_ride_only_plant_before_vehicle_sections_still_reads(
     ride = load_vehicle('thesis').ride
     old = String(data=yaml.safe_dump({'plant_node': {'dt': 0.001}, 'vehicle': asdict(ride)}))
     assert mu.decode_description(old)[1].ride == ride
+
+
+@pytest.mark.parametrize('scenario, overrides', [
+    ('bump_80kmh.yaml', ()),
+    ('dry_lane_change_30ms.yaml', ()),
+    ('dry_lane_change_30ms.yaml', ('model=full', 'vehicle=limousine')),
+])
+def test_display_views_as_bytes_read_back_as_the_views(scenario, overrides):
+    """The plant publishes its display views as CDR bytes: rclpy reads each back as the message
+    (JointState views are built apart, as messages and as bytes), and odom and imu carry the
+    snapshot's own numbers, in their frames."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from chassis_lab.core import handling as hm, simulate
+    plant = plant_of(*overrides, 'duration=2.5', scenario=scenario)
+    snaps = simulate.run(plant)
+    for snap in (snaps[0], snaps[2000]):
+        messages, data = mu.display_messages(plant, snap), mu.display_messages(plant, snap, cdr=True)
+        assert list(messages) == list(data)
+        for topic, msg in messages.items():
+            assert isinstance(data[topic], bytes)
+            back = deserialize_message(data[topic], mu.DISPLAY_TYPES[topic])
+            assert back == msg, topic
+            assert len(serialize_message(back)) == len(data[topic]), topic
+            assert mu.time_to_ns(back.header.stamp) == snap.stamp_ns
+        odom = deserialize_message(data['vehicle/odom'], mu.DISPLAY_TYPES['vehicle/odom'])
+        assert (odom.header.frame_id, odom.child_frame_id) == ('odom', 'base_link')
+        assert odom.twist.twist.linear.x == snap.speed
+        if snap.h is not None:
+            assert (odom.pose.pose.position.x, odom.pose.pose.position.y) == (
+                snap.h[hm.POS_X], snap.h[hm.POS_Y])
+            assert odom.twist.twist.angular.z == snap.h[hm.YAW_RATE]
+        else:
+            assert odom.pose.pose.position.x == snap.distance
+        if snap.x is not None:
+            assert odom.pose.pose.position.z == snap.x[0]
+        imu = deserialize_message(data['vehicle/imu'], mu.DISPLAY_TYPES['vehicle/imu'])
+        assert imu.header.frame_id == 'base_link'
+        assert (imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w) == (
+            odom.pose.pose.orientation.x, odom.pose.pose.orientation.y,
+            odom.pose.pose.orientation.z, odom.pose.pose.orientation.w)
+        assert list(imu.orientation_covariance) == [0.0] * 9 and list(odom.pose.covariance) == [0.0] * 36

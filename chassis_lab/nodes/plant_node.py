@@ -183,7 +183,7 @@ class PlantNode(LeanNode):
             self.publish_diagnostics(snap.stamp_ns, mu.LEVEL_OK, 'running')
 
     def publish_display(self, snap):
-        for topic, msg in mu.display_messages(self.plant, snap).items():
+        for topic, msg in mu.display_messages(self.plant, snap, cdr=True).items():
             self.display_pubs[topic].publish(msg)
 
     def publish_waiting_display(self):
