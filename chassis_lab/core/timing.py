@@ -69,12 +69,16 @@ class AnswerTimes:
         return {**latency_summary(self.latencies), 'unanswered': self.lost + late}
 
 
-#: What :func:`recorded_latency` measures, in words for the lines that print it.
-RECORDED_LATENCY = ("state -> answer latency from the recording (an answer's receipt at the "
-                    "recorder minus its state's sending)")
-#: The same to the answers' sending (``analysis.RecordedRun.answer_sending``), in words.
-RECORDED_SENDING = ("the same to the answer's sending (its node's own delay: the answer's "
-                    "delivery to the recorder left out)")
+#: The recorded latencies by their key in a run's results (``analysis.RecordedRun.
+#: recorded_latencies``), in words for the lines that print them: 'latency', what
+#: :func:`recorded_latency` measures (the one the real-time margins judge); 'sending', the same
+#: to the answers' sending.
+RECORDED_LATENCIES = {
+    'latency': "state -> answer latency from the recording (an answer's receipt at the recorder "
+               "minus its state's sending)",
+    'sending': "the same to the answer's sending (its node's own delay: the answer's delivery "
+               "to the recorder left out)",
+}
 
 
 def recorded_latency(states, answers):

@@ -18,8 +18,7 @@ from ..bag.writer import cdr_stamp_ns
 from ..core import controllers
 from ..core.params import comma_list
 from ..core.scenario import recorded_values, run_metrics
-from ..core.timing import (RECORDED_LATENCY, RECORDED_SENDING, latency_text, recorded_latency,
-                           timing_text)
+from ..core.timing import RECORDED_LATENCIES, latency_text, recorded_latency, timing_text
 from .report import metrics_table
 
 STATE_TOPIC = '/vehicle/state'
@@ -149,6 +148,12 @@ class RecordedRun:
         times = self._answer_times
         return None if times is None else recorded_latency(times[0], times[2])
 
+    @property
+    def recorded_latencies(self):
+        """{key of ``core.timing.RECORDED_LATENCIES``: :attr:`answer_latency`,
+        :attr:`answer_sending`}."""
+        return {'latency': self.answer_latency, 'sending': self.answer_sending}
+
     @cached_property
     def context(self):
         """What its plots need (:class:`plots.PlotContext`)."""
@@ -258,8 +263,8 @@ def recording_summary(run):
                      "topic had no command newer than `command_timeout` (counted per topic); the "
                      "metrics are those of a car partly without its controllers" +
                      passive_to_the_end(plant, duration))
-    for what, latency in ((RECORDED_LATENCY, run.answer_latency),
-                          (RECORDED_SENDING, run.answer_sending)):
+    for key, latency in run.recorded_latencies.items():
+        what = RECORDED_LATENCIES[key]
         if latency is not None:
             lines.append(f'- {what}: ' + '; '.join(
                 latency_text(stats, f'`{topic}`' if topic != 'all' else 'all answers')

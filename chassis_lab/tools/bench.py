@@ -14,8 +14,8 @@ import numpy as np
 from ..config import Scenario, config_dir
 from ..core.simulate import run
 from ..core.params import ParameterError
-from ..core.timing import (RECORDED_LATENCY, RECORDED_SENDING, duration_text, latency_summary,
-                           latency_text, period_stats, plural)
+from ..core.timing import (RECORDED_LATENCIES, duration_text, latency_summary, latency_text,
+                           period_stats, plural)
 from .graph import (check_rt_priority, domain_or_free, ending_with_us, isolated_env,
                     set_scheduling)
 from .offline import offline_setup
@@ -557,10 +557,10 @@ def _print_1khz_targets(r, duration, rate=1000):
         'command)'))
     recorded = (r.get('recording') or {}).get('latency')
     if recorded is not None:    # the issue's own measure; both are judged
-        print("                     " + latency_text(recorded, RECORDED_LATENCY))
+        print("                     " + latency_text(recorded, RECORDED_LATENCIES['latency']))
     sending = (r.get('recording') or {}).get('sending')
     if sending is not None:     # not judged: it tells the recorder's lag from the answers'
-        print("                     " + latency_text(sending, RECORDED_SENDING))
+        print("                     " + latency_text(sending, RECORDED_LATENCIES['sending']))
     print(f"                     target latency p99 <= 1500 us, no answer missing: "
           f"{'met' if latency else 'NOT met'}")
 

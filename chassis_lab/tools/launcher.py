@@ -318,7 +318,7 @@ def _report_recording(path, label, states, progress):
         print('warning: ' + '; '.join(lacks + run.recording.recovery), file=sys.stderr)
     return {'path': str(path), 'report': str(report), 'messages': len(run.recording.messages),
             'states': len(run.snapshots), 'missing_states': missing, 'dropped': dropped,
-            'latency': run.answer_latency, 'sending': run.answer_sending}, run
+            **run.recorded_latencies}, run
 
 
 def _spin_until(executor, procs, condition, what, timeout=15.0, fail=True, tolerate=()):
