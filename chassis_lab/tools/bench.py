@@ -3,7 +3,6 @@ the bare rclpy round-trip rate between two processes as the yardstick for the gr
 import json
 import os
 from pathlib import Path
-import signal
 import subprocess
 import sys
 import tempfile
@@ -17,7 +16,7 @@ from ..core.params import ParameterError
 from ..core.timing import (RECORDED_LATENCIES, duration_text, latency_summary, latency_text,
                            period_stats, plural)
 from .graph import (check_rt_priority, domain_or_free, ending_with_us, isolated_env,
-                    set_scheduling)
+                    set_scheduling, stop_processes)
 from .offline import offline_setup
 
 ROUND_TRIPS = 3000
@@ -278,12 +277,7 @@ def round_trip_rate(domain_id=None):
             executor.spin_once(timeout_sec=0.1)
         wall = time.perf_counter() - start
     finally:
-        echo.send_signal(signal.SIGINT)
-        try:
-            echo.wait(timeout=10)
-        except subprocess.TimeoutExpired:   # not left behind, whatever became of it
-            echo.kill()
-            echo.wait()
+        stop_processes([echo], grace=10.0)     # not left behind, whatever became of it
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)

@@ -143,16 +143,22 @@ class NodeProcesses:
 
     def stop_all(self, grace=5.0):
         """SIGINT every node still running, then SIGKILL what has not ended within ``grace`` s."""
-        live = [p for p in self.procs.values() if p.poll() is None]
-        for p in live:
-            _signal_group(p, signal.SIGINT)
-        deadline = time.monotonic() + grace
-        for p in live:
-            try:
-                p.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                _signal_group(p, signal.SIGKILL)
-                p.wait()
+        stop_processes(self.procs.values(), grace)
+
+
+def stop_processes(procs, grace):
+    """SIGINT the process groups of ``procs`` (each started in a session of its own) still
+    running, then SIGKILL those not ended within ``grace`` s."""
+    live = [p for p in procs if p.poll() is None]
+    for p in live:
+        _signal_group(p, signal.SIGINT)
+    deadline = time.monotonic() + grace
+    for p in live:
+        try:
+            p.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            _signal_group(p, signal.SIGKILL)
+            p.wait()
 
 
 def _signal_group(proc, sig):
