@@ -225,6 +225,9 @@ def test_realtime_run_outlives_a_killed_controller_and_reports_passive_actuators
     lacking = run.answer_latency['/suspension/force_cmd']['unanswered']
     assert lacking >= sum(1 for t in stamps['/vehicle/state'] if t > last) - 1   # the last isn't timed
     assert info['recording']['latency']['all']['unanswered'] == lacking
+    # a ride car's answers are all commands: the figure bench judges is the same, and printed
+    assert info['recording']['latency']['commands'] == info['recording']['latency']['all']
+    assert 'lqr: state -> command latency from the recording' in printed
     # the plant's last status carries its figures into the recording, and the report warns
     assert run.plant_values['timeouts'] == info['plant']['timeouts'] > 0
     assert run.plant_values['rate_hz'] == pytest.approx(info['plant']['rate_hz'])

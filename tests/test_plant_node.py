@@ -192,7 +192,8 @@ def test_realtime_latency_counts_answers_that_come_states_later(tmp_path):
     assert out['answered'] >= 150 and out['unanswered'] == 0     # the last ones on their way
     run = load_run(recording)
     recorded = run.answer_latency
-    assert set(recorded) == {'/suspension/force_cmd', 'all'}
+    assert set(recorded) == {'/suspension/force_cmd', 'all', 'commands'}
+    assert recorded['commands'] == recorded['all'] == recorded['/suspension/force_cmd']
     answers = recorded['/suspension/force_cmd']
     first = {'/vehicle/state': {}, '/suspension/force_cmd': {}}
     sent = {}

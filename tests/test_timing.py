@@ -111,12 +111,16 @@ def test_recorded_latency_is_answer_receipt_minus_state_sending():
     assert out['all']['answered'] == 3 and out['all']['unanswered'] == 3
     assert out['all']['latency_max_us'] == pytest.approx(0.13)
     assert recorded_latency(states, {}) == {'all': {'unanswered': 0}}
+    # a group: its topics recorded (c is not), together
+    grouped = recorded_latency(states, answers, [('b and c', ('b', 'c'))])
+    assert grouped['b and c'] == out['b']
+    assert recorded_latency(states, answers, [('both', ('a', 'b'))])['both'] == out['all']
 
 
 def test_real_time_margins():
     """p99 jitter <= 300 us and under 0.1 % of the periods missed (5 s at 1 kHz: at most 4; at
-    100 Hz: none), latency p99 <= 1500 us with no answer missing, at the plant and in the
-    recording where the run has one."""
+    100 Hz: none), command latency p99 <= 1500 us with no command missing, at the plant and in
+    the recording where the run has one (its commands: not the verdicts, among all answers)."""
     from chassis_lab.tools.bench import margins_held
     run = {'jitter_p99_us': 300.0, 'missed_periods': 4, 'latency_p99_us': 1500.0, 'unanswered': 0}
     assert margins_held(run, 5.0, 1000) == (True, True)
@@ -124,9 +128,13 @@ def test_real_time_margins():
     assert margins_held(dict(run, missed_periods=1), 5.0, 100) == (False, True)
     assert margins_held(dict(run, jitter_p99_us=301.0), 5.0, 1000) == (False, True)
     assert margins_held(dict(run, unanswered=1), 5.0, 1000) == (True, False)
-    recorded = {'latency': {'latency_p99_us': 1600.0, 'unanswered': 0}}
+    verdicts_late = {'latency_p99_us': 2500.0, 'unanswered': 3}     # all answers: not judged
+    recorded = {'command_latency': {'latency_p99_us': 1600.0, 'unanswered': 0}}
     assert margins_held(dict(run, recording=recorded), 5.0, 1000) == (True, False)
-    recorded = {'latency': {'latency_p99_us': 900.0, 'unanswered': 0}}
+    recorded = {'command_latency': {'latency_p99_us': 900.0, 'unanswered': 1}}
+    assert margins_held(dict(run, recording=recorded), 5.0, 1000) == (True, False)
+    recorded = {'command_latency': {'latency_p99_us': 900.0, 'unanswered': 0},
+                'latency': verdicts_late}
     assert margins_held(dict(run, recording=recorded), 5.0, 1000) == (True, True)
     assert margins_held(dict(run, recording=recorded, latency_p99_us=1600.0), 5.0, 1000) == (True, False)
 
@@ -172,7 +180,8 @@ def test_the_shortfall_names_each_rates_missed_margins_beside_the_round_trip():
     from chassis_lab.tools.bench import shortfall_text
     good = {'jitter_p99_us': 100.0, 'missed_periods': 0, 'latency_p99_us': 800.0, 'unanswered': 0}
     runs = {1000: dict(good, jitter_p99_us=900.0, unanswered=3),
-            250: dict(good, recording={'latency': {'latency_p99_us': 1600.0, 'unanswered': 0}}),
+            250: dict(good, recording={'command_latency': {'latency_p99_us': 1600.0,
+                                                       'unanswered': 0}}),
             100: good}
     assert shortfall_text(runs, 5.0, {'latency_p99_us': 1234.0}) == (
         'margins missed: 1000 Hz timing and latency, 250 Hz latency; the bare round trip between '

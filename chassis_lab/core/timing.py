@@ -71,8 +71,7 @@ class AnswerTimes:
 
 #: The recorded latencies by their key in a run's results (``analysis.RecordedRun.
 #: recorded_latencies``), in words for the lines that print them: 'latency', what
-#: :func:`recorded_latency` measures (the one the real-time margins judge); 'sending', the same
-#: to the answers' sending.
+#: :func:`recorded_latency` measures; 'sending', the same to the answers' sending.
 RECORDED_LATENCIES = {
     'latency': "state -> answer latency from the recording (an answer's receipt at the recorder "
                "minus its state's sending)",
@@ -81,13 +80,20 @@ RECORDED_LATENCIES = {
 }
 
 
-def recorded_latency(states, answers):
+#: The commands' share of the recorded latency to the receipt (its group ``'commands'``), in words:
+#: what the 1 kHz target judges (state -> command latency; a verdict is read a step later).
+RECORDED_COMMAND_LATENCY = ("state -> command latency from the recording (a command's receipt at "
+                            "the recorder minus its state's sending)")
+
+
+def recorded_latency(states, answers, groups=()):
     """State-to-answer latency as a recording shows it: an answer's receipt at the recorder
     minus the sending of the state it answers (same stamp) by the plant.
 
     ``states``: (stamp, send time) pairs of the states; ``answers``: {topic: (stamp, receipt)
     pairs}; times in ns on one clock (the middleware's, on one machine). The first sending and
-    the first receipt of a stamp count. Per topic and for all topics together (key ``'all'``):
+    the first receipt of a stamp count. Per topic, for all topics together (key ``'all'``) and
+    for each of ``groups`` ((name, topics) pairs; the topics of it recorded):
     :func:`latency_summary` and ``unanswered``, the states with no answer on the topic. The
     last state is left out (the run ended at it: its answers come while the nodes stop, if at
     all), as are answers to a state not recorded.
@@ -102,18 +108,19 @@ def recorded_latency(states, answers):
         sent.setdefault(stamp, sent_ns)
     if sent:
         del sent[max(sent)]
-    out, every, missing = {}, [], 0
+    out, seconds_of, lacking_of = {}, {}, {}
     for topic, pairs in answers.items():
         first = {}
         for stamp, receipt in pairs:
             if stamp in sent:
                 first.setdefault(stamp, receipt)
-        seconds = [(receipt - sent[stamp]) * 1e-9 for stamp, receipt in first.items()]
-        lacking = sum(1 for stamp in sent if stamp not in first)
-        out[topic] = {**latency_summary(seconds), 'unanswered': lacking}
-        every += seconds
-        missing += lacking
-    out['all'] = {**latency_summary(every), 'unanswered': missing}
+        seconds_of[topic] = [(receipt - sent[stamp]) * 1e-9 for stamp, receipt in first.items()]
+        lacking_of[topic] = sum(1 for stamp in sent if stamp not in first)
+        out[topic] = {**latency_summary(seconds_of[topic]), 'unanswered': lacking_of[topic]}
+    for name, topics in (('all', tuple(answers)), *groups):
+        topics = [t for t in topics if t in answers]
+        out[name] = {**latency_summary([s for t in topics for s in seconds_of[t]]),
+                     'unanswered': sum(lacking_of[t] for t in topics)}
     return out
 
 

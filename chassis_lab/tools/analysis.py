@@ -28,6 +28,9 @@ YAW_REPORT_TOPIC = '/dyc/yaw_moment'
 FAULTS_TOPIC = '/' + controllers.FAULTS_TOPIC
 #: The topics that answer every state, one message per state (commands, verdicts).
 ANSWER_TOPICS = ('/' + controllers.SUSPENSION_TOPIC, '/' + controllers.TORQUE_TOPIC, FAULTS_TOPIC)
+#: the answers that are commands, whose latency the recorded figures give also as group
+#: 'commands' (the verdicts on fdd/faults are read by the yaw law one step later)
+COMMAND_TOPICS = ANSWER_TOPICS[:2]
 LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 
 
@@ -131,14 +134,16 @@ class RecordedRun:
     @cached_property
     def answer_latency(self):
         """Real time: ``core.timing.recorded_latency`` of the answers recorded (commands and
-        verdicts, on each of :data:`ANSWER_TOPICS` recorded), from the states' send times
+        verdicts, on each of :data:`ANSWER_TOPICS` recorded, and the commands together as
+        ``'commands'``), from the states' send times
         (publish time) and the answers' receipt times (log time); None in lockstep, whose log
         times are simulation time, and in a recording whose publish times are the header
         stamps (chassis_lab's before 2026-12-20). As at the plant, the first state is not
         timed: the plant sends it again and again until every controller has answered (the
         start-up handshake)."""
         times = self._answer_times
-        return None if times is None else recorded_latency(times[0], times[1])
+        return None if times is None else recorded_latency(times[0], times[1],
+                                                            [('commands', COMMAND_TOPICS)])
 
     @cached_property
     def answer_sending(self):
@@ -146,7 +151,8 @@ class RecordedRun:
         receipt at the recorder: the answering nodes' own delay, without the answer's delivery
         (to the recorder, which a busy machine may wake late)."""
         times = self._answer_times
-        return None if times is None else recorded_latency(times[0], times[2])
+        return None if times is None else recorded_latency(times[0], times[2],
+                                                            [('commands', COMMAND_TOPICS)])
 
     @property
     def recorded_latencies(self):
@@ -267,7 +273,8 @@ def recording_summary(run):
         what = RECORDED_LATENCIES[key]
         if latency is not None:
             lines.append(f'- {what}: ' + '; '.join(
-                latency_text(stats, f'`{topic}`' if topic != 'all' else 'all answers')
+                latency_text(stats, {'all': 'all answers', 'commands': 'all commands'}.get(
+                    topic, f'`{topic}`'))
                 for topic, stats in latency.items()))
     for name, status in sorted(run.statuses.items()):
         if name == 'recorder_node':

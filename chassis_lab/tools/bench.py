@@ -13,8 +13,8 @@ import numpy as np
 from ..config import Scenario, config_dir
 from ..core.simulate import run
 from ..core.params import ParameterError
-from ..core.timing import (RECORDED_LATENCIES, duration_text, latency_summary, latency_text,
-                           period_stats, plural)
+from ..core.timing import (RECORDED_COMMAND_LATENCY, RECORDED_LATENCIES, duration_text,
+                           latency_summary, latency_text, period_stats, plural)
 from .graph import (check_rt_priority, domain_or_free, ending_with_us, isolated_env,
                     set_scheduling, stop_processes)
 from .offline import offline_setup
@@ -53,7 +53,7 @@ FALLBACK_HZ = (500, 250, 100)
 #: runs of an empty timer beside a real-time graph run (one run of 5 s varies 2-5x here)
 EMPTY_TIMER_RUNS = 3
 #: the real-time margins at 1 kHz: p99 period jitter (us), share of periods missed, state ->
-#: answer latency p99 (us) with no answer missing
+#: command latency p99 (us) with no command missing
 JITTER_P99_US, MISSED_SHARE, LATENCY_P99_US = 300.0, 1e-3, 1500.0
 
 
@@ -144,6 +144,7 @@ def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=No
                          'missing_states': info['recording']['missing_states'],
                          'dropped': info['recording']['dropped'],
                          'latency': (info['recording']['latency'] or {}).get('all'),
+                         'command_latency': (info['recording']['latency'] or {}).get('commands'),
                          'sending': (info['recording']['sending'] or {}).get('all')}
     plant = info.get('plant', {})
     loop_wall = max(plant.get('wall_s', 1e-9), 1e-9)   # the plant's own loop, without start-up
@@ -524,14 +525,15 @@ def shortfall_text(runs, duration, round_trip):
 
 def margins_held(r, duration, rate):
     """(timing, latency): whether a real-time run at ``rate`` Hz held p99 jitter <= 0.3 ms and
-    < 0.1 % missed periods, and state -> answer latency p99 <= 1.5 ms with no answer missing,
-    both as the plant timed it and, where the run was recorded, as the recording has it. The
-    plant's figure includes its own loop's delay in taking an answer, so it errs high; the
-    recording's errs low when the recorder hears the state late (a recorder at a lower priority
-    than the controllers read about 0.06 ms)."""
+    < 0.1 % missed periods, and state -> command latency p99 <= 1.5 ms with no command missing,
+    both as the plant timed it and, where the run was recorded, as the recording has it (its
+    commands' figure: the FDD's verdicts, which the yaw law reads a step later, are answers but
+    no commands). The plant's figure includes its own loop's delay in taking a command, so it
+    errs high; the recording's is its receipt by the recorder, which a busy machine may wake
+    late."""
     timing = (r.get('jitter_p99_us', 1e9) <= JITTER_P99_US
               and r.get('missed_periods', 0) < MISSED_SHARE * duration * rate)
-    recorded = (r.get('recording') or {}).get('latency')
+    recorded = (r.get('recording') or {}).get('command_latency')
     latency = all(x.get('latency_p99_us', 1e9) <= LATENCY_P99_US and not x.get('unanswered')
                   for x in ([r, recorded] if recorded is not None else [r]))
     return timing, latency
@@ -549,13 +551,16 @@ def _print_1khz_targets(r, duration, rate=1000):
     print("                     " + latency_text(
         r, 'state -> command latency at the plant (publishing a state to its loop taking the '
         'command)'))
+    commands = (r.get('recording') or {}).get('command_latency')
+    if commands is not None:    # the issue's own measure; both are judged
+        print("                     " + latency_text(commands, RECORDED_COMMAND_LATENCY))
     recorded = (r.get('recording') or {}).get('latency')
-    if recorded is not None:    # the issue's own measure; both are judged
+    if recorded is not None:    # the verdicts too: not judged
         print("                     " + latency_text(recorded, RECORDED_LATENCIES['latency']))
     sending = (r.get('recording') or {}).get('sending')
     if sending is not None:     # not judged: it tells the recorder's lag from the answers'
         print("                     " + latency_text(sending, RECORDED_LATENCIES['sending']))
-    print(f"                     target latency p99 <= 1500 us, no answer missing: "
+    print(f"                     target command latency p99 <= 1500 us, none missing: "
           f"{'met' if latency else 'NOT met'}")
 
 
