@@ -470,7 +470,7 @@ def _attitude(snap):
     return roll, pitch, yaw, roll_rate, pitch_rate, yaw_rate
 
 
-_ODOM_COVARIANCES = (0.0,) * 36
+_UNKNOWN_COVARIANCE = (0.0,) * 36
 _FRAME_BLOCKS = {}      # frame ids → their CDR up to the doubles after them
 
 
@@ -495,8 +495,8 @@ def odom_msg(snap, cdr=False):
         z, v_z = float(snap.x[0]), float(snap.x[N_DOF])
     data = _cdr_doubles_after(
         snap.stamp_ns, (ODOM_FRAME, BODY_FRAME),
-        (x, y, z, *_quaternion(roll, pitch, yaw), *_ODOM_COVARIANCES,
-         float(snap.speed), v_y, v_z, roll_rate, pitch_rate, yaw_rate, *_ODOM_COVARIANCES))
+        (x, y, z, *_quaternion(roll, pitch, yaw), *_UNKNOWN_COVARIANCE,
+         float(snap.speed), v_y, v_z, roll_rate, pitch_rate, yaw_rate, *_UNKNOWN_COVARIANCE))
     return data if cdr else deserialize_message(data, Odometry)
 
 
@@ -510,7 +510,7 @@ def imu_msg(snap, body_acc=None, planar_acc=(0.0, 0.0), cdr=False):
     up = GRAVITY + (float(body_acc[0]) if body_acc is not None else 0.0)
     a_x, a_y = planar_acc
     cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
-    covariance = _ODOM_COVARIANCES[:9]
+    covariance = _UNKNOWN_COVARIANCE[:9]      # 3 × 3
     data = _cdr_doubles_after(
         snap.stamp_ns, (BODY_FRAME,),
         (*_quaternion(roll, pitch, yaw), *covariance, roll_rate, pitch_rate, yaw_rate, *covariance,
@@ -550,8 +550,8 @@ def tyres_msg(snap, tyres, cdr=False):
 def display_messages(plant, snap, cdr=False):
     """{topic: message} of the display-rate views of a snapshot, for the plant's model: odom and
     imu always; suspension with a ride part; wheels and tyres with a handling part; road. With
-    ``cdr``, their serialized bytes (what the plant publishes: a Python message's conversion
-    was most of their cost)."""
+    ``cdr``, their serialized bytes (what the plant publishes: no Python message to build and
+    convert)."""
     out = {}
     body_acc, planar = None, (0.0, 0.0)
     if snap.x is not None:
