@@ -208,4 +208,5 @@ def test_display_views_as_bytes_read_back_as_the_views(scenario, overrides):
         assert (imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w) == (
             odom.pose.pose.orientation.x, odom.pose.pose.orientation.y,
             odom.pose.pose.orientation.z, odom.pose.pose.orientation.w)
-        assert list(imu.orientation_covariance) == [0.0] * 9 and list(odom.pose.covariance) == [0.0] * 36
+        assert list(imu.orientation_covariance) == [0.0] * 9
+        assert list(odom.pose.covariance) == [0.0] * 36
