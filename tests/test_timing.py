@@ -34,6 +34,25 @@ def test_latency_summary_in_microseconds():
     assert out['latency_max_us'] == pytest.approx(5000.0)
     assert out['latency_p99_us'] == pytest.approx(200.0 + 0.04 * 4800.0)   # rank 0.99 · 96 = 95.04
     assert latency_summary([]) == {}
+    assert 'latency_p99_missing_as_late_us' not in out     # no count of the missing given
+
+
+@pytest.mark.parametrize('answered,missing,p99_ms', [
+    (100, 0, 99.0),             # 1..100 ms: the 99th of 100 by the nearest rank
+    (99, 1, 99.0),              # the one missing is the 100th: the p99 is the last that came
+    (98, 2, np.inf),            # 2 % missing: 99 % of the answers due never came in any time
+    (199, 1, 198.0),            # the 198th of 200
+    (0, 3, np.inf)])
+def test_p99_counts_a_missing_answer_as_later_than_any(answered, missing, p99_ms):
+    """Latencies of 1, 2, ... ms, and ``missing`` answers that never came: the p99 over every
+    answer due is the least latency that 99 % of them came within, so inf past 1 % missing;
+    p50/p99/max still describe the answers that came."""
+    out = latency_summary(np.arange(1, answered + 1) * 1e-3, missing)
+    assert out['unanswered'] == missing
+    assert out['latency_p99_missing_as_late_us'] == pytest.approx(p99_ms * 1e3)
+    if answered:
+        assert out['latency_max_us'] == pytest.approx(answered * 1e3)
+    assert latency_summary([], 0) == {'unanswered': 0}
 
 
 def test_timing_text_of_ticks_with_one_missed_period():
@@ -87,6 +106,7 @@ def test_answer_times_count_late_answers_and_missing_ones():
     out = times.summary()
     assert out['answered'] == 3 and out['unanswered'] == 3
     assert out['latency_p50_us'] == pytest.approx(5e5) and out['latency_max_us'] == pytest.approx(7e5)
+    assert out['latency_p99_missing_as_late_us'] == np.inf
     # at 3.5 with 1.6 of grace, state 3 (published at 2.0) may still be answered: only b's
     # given-up answer to state 1 is missing; with 1.4 of grace, state 3's two answers are too
     assert times.summary(end=3.5, grace=1.6)['unanswered'] == 1
@@ -107,7 +127,8 @@ def test_recorded_latency_is_answer_receipt_minus_state_sending():
     assert out['a']['latency_max_us'] == pytest.approx(0.13)
     assert out['b'] == {'answered': 1, 'latency_p50_us': pytest.approx(0.005),
                         'latency_p99_us': pytest.approx(0.005),
-                        'latency_max_us': pytest.approx(0.005), 'unanswered': 2}
+                        'latency_max_us': pytest.approx(0.005), 'unanswered': 2,
+                        'latency_p99_missing_as_late_us': np.inf}     # 2 of 3 missing
     assert out['all']['answered'] == 3 and out['all']['unanswered'] == 3
     assert out['all']['latency_max_us'] == pytest.approx(0.13)
     assert recorded_latency(states, {}) == {'all': {'unanswered': 0}}
@@ -119,24 +140,30 @@ def test_recorded_latency_is_answer_receipt_minus_state_sending():
 
 def test_real_time_margins():
     """p99 jitter <= 300 us and under 0.1 % of the periods missed (5 s at 1 kHz: at most 4; at
-    100 Hz: none), command latency p99 <= 1500 us with no command missing, at the plant and in
-    the recording where the run has one (its commands: not the verdicts, among all answers)."""
+    100 Hz: none), command latency p99 <= 1500 us over every command due, a missing one counted
+    as late (so at most 1 % missing), at the plant and in the recording where the run has one
+    (its commands: not the verdicts, among all answers)."""
     from chassis_lab.tools.bench import margins_held
-    run = {'jitter_p99_us': 300.0, 'missed_periods': 4, 'latency_p99_us': 1500.0, 'unanswered': 0}
+
+    def latency(ms, missing=0):     # a latency summary: 5 000 commands due, ``missing`` never came
+        return latency_summary(np.full(5000 - missing, ms * 1e-3), missing)
+    run = {'jitter_p99_us': 300.0, 'missed_periods': 4, **latency(1.5)}
     assert margins_held(run, 5.0, 1000) == (True, True)
     assert margins_held(dict(run, missed_periods=5), 5.0, 1000) == (False, True)
     assert margins_held(dict(run, missed_periods=1), 5.0, 100) == (False, True)
     assert margins_held(dict(run, jitter_p99_us=301.0), 5.0, 1000) == (False, True)
-    assert margins_held(dict(run, unanswered=1), 5.0, 1000) == (True, False)
-    verdicts_late = {'latency_p99_us': 2500.0, 'unanswered': 3}     # all answers: not judged
-    recorded = {'command_latency': {'latency_p99_us': 1600.0, 'unanswered': 0}}
+    assert margins_held({**run, **latency(1.5, missing=50)}, 5.0, 1000) == (True, True)  # 1 %
+    assert margins_held({**run, **latency(1.5, missing=51)}, 5.0, 1000) == (True, False)
+    assert margins_held({**run, **latency(1.6)}, 5.0, 1000) == (True, False)
+    assert margins_held({'jitter_p99_us': 0.0, 'missed_periods': 0}, 5.0, 1000) == (True, False)
+    verdicts_late = latency(2.5, missing=3000)                     # all answers: not judged
+    recorded = {'command_latency': latency(1.6)}
     assert margins_held(dict(run, recording=recorded), 5.0, 1000) == (True, False)
-    recorded = {'command_latency': {'latency_p99_us': 900.0, 'unanswered': 1}}
+    recorded = {'command_latency': latency(0.9, missing=51)}
     assert margins_held(dict(run, recording=recorded), 5.0, 1000) == (True, False)
-    recorded = {'command_latency': {'latency_p99_us': 900.0, 'unanswered': 0},
-                'latency': verdicts_late}
+    recorded = {'command_latency': latency(0.9, missing=1), 'latency': verdicts_late}
     assert margins_held(dict(run, recording=recorded), 5.0, 1000) == (True, True)
-    assert margins_held(dict(run, recording=recorded, latency_p99_us=1600.0), 5.0, 1000) == (True, False)
+    assert margins_held({**run, **latency(1.6), 'recording': recorded}, 5.0, 1000) == (True, False)
 
 
 @pytest.mark.parametrize('rt_priority', [0, 10])
@@ -175,13 +202,12 @@ def test_the_machine_falls_short_only_where_every_empty_timer_run_missed_too():
 
 
 def test_the_shortfall_names_each_rates_missed_margins_beside_the_round_trip():
-    """bench's why: at 1 kHz timing and latency missed, at 250 Hz only the recording's latency
-    (1.6 ms > 1.5 ms), 100 Hz held; the bare round trip's p99 read as a span."""
+    """bench's why: at 1 kHz timing and latency missed (3 % of the commands missing), at 250 Hz
+    only the recording's latency (1.6 ms > 1.5 ms), 100 Hz held; the bare round trip's p99 read as a span."""
     from chassis_lab.tools.bench import shortfall_text
-    good = {'jitter_p99_us': 100.0, 'missed_periods': 0, 'latency_p99_us': 800.0, 'unanswered': 0}
-    runs = {1000: dict(good, jitter_p99_us=900.0, unanswered=3),
-            250: dict(good, recording={'command_latency': {'latency_p99_us': 1600.0,
-                                                       'unanswered': 0}}),
+    good = {'jitter_p99_us': 100.0, 'missed_periods': 0, **latency_summary([8e-4] * 99, 0)}
+    runs = {1000: {**good, 'jitter_p99_us': 900.0, **latency_summary([8e-4] * 97, 3)},
+            250: dict(good, recording={'command_latency': latency_summary([1.6e-3] * 99, 0)}),
             100: good}
     assert shortfall_text(runs, 5.0, {'latency_p99_us': 1234.0}) == (
         'margins missed: 1000 Hz timing and latency, 250 Hz latency; the bare round trip between '

@@ -25,12 +25,27 @@ def period_stats(tick_times, period):
     }
 
 
-def latency_summary(seconds):
+def latency_summary(seconds, unanswered=None):
     """p50/p99/max (µs) and count of latencies given in s (e.g. from publishing a state to its
-    answer arriving); {} for none."""
+    answer arriving); {} for none.
+
+    With ``unanswered`` (the answers that never came), also that count and
+    ``latency_p99_missing_as_late_us``: the p99 over every answer due, a missing one counted as
+    later than any (an answer that never comes is later than every bound), by the nearest rank
+    (numpy's 'inverted_cdf': the least latency that at least 99 % of the answers due came
+    within), so inf once more than 1 % are missing. The margins judge it; p50/p99/max describe
+    the answers that came.
+    """
+    out = {}
+    if unanswered is not None:
+        out['unanswered'] = unanswered
+        due = np.concatenate([np.asarray(seconds, dtype=float), np.full(unanswered, np.inf)])
+        if due.size:
+            out['latency_p99_missing_as_late_us'] = float(
+                np.percentile(due, 99, method='inverted_cdf') * 1e6)
     if not len(seconds):
-        return {}
-    return {'answered': len(seconds), **_spread_us(seconds, 'latency')}
+        return out
+    return {'answered': len(seconds), **_spread_us(seconds, 'latency'), **out}
 
 
 class AnswerTimes:
@@ -66,7 +81,7 @@ class AnswerTimes:
         on its way but the last state's)."""
         late = sum(1 for waiting in self.pending.values() for k, published in waiting.items()
                    if k != self.last and (end is None or published < end - grace))
-        return {**latency_summary(self.latencies), 'unanswered': self.lost + late}
+        return latency_summary(self.latencies, self.lost + late)
 
 
 #: The recorded latencies by their key in a run's results (``analysis.RecordedRun.
@@ -116,11 +131,11 @@ def recorded_latency(states, answers, groups=()):
                 first.setdefault(stamp, receipt)
         seconds_of[topic] = [(receipt - sent[stamp]) * 1e-9 for stamp, receipt in first.items()]
         lacking_of[topic] = sum(1 for stamp in sent if stamp not in first)
-        out[topic] = {**latency_summary(seconds_of[topic]), 'unanswered': lacking_of[topic]}
+        out[topic] = latency_summary(seconds_of[topic], lacking_of[topic])
     for name, topics in (('all', tuple(answers)), *groups):
         topics = [t for t in topics if t in answers]
-        out[name] = {**latency_summary([s for t in topics for s in seconds_of[t]]),
-                     'unanswered': sum(lacking_of[t] for t in topics)}
+        out[name] = latency_summary([s for t in topics for s in seconds_of[t]],
+                                    sum(lacking_of[t] for t in topics))
     return out
 
 
@@ -155,12 +170,22 @@ def timing_text(stats):
 
 def latency_text(stats, what='state -> command latency'):
     """``what`` and the p50, p99 and answers missing of a :func:`latency_summary` (with
-    ``unanswered``), on one line."""
+    ``unanswered``), and where some are missing the p99 counting them as late, on one line."""
     if 'latency_p99_us' not in stats:
         return f"{what}: no answer timed, {plural(stats.get('unanswered', 0), 'answer')} missing"
-    return (f"{what} p50 {duration_text(stats['latency_p50_us'])} p99 "
+    text = (f"{what} p50 {duration_text(stats['latency_p50_us'])} p99 "
             f"{duration_text(stats['latency_p99_us'])}, "
             f"{plural(stats.get('unanswered', 0), 'answer')} missing")
+    late = stats.get('latency_p99_missing_as_late_us')
+    if stats.get('unanswered') and late is not None:
+        text += f' (p99 with them as late: {p99_text(late)})'
+    return text
+
+
+def p99_text(us):
+    """A p99 (µs) that counts missing answers as late, as :func:`duration_text`; inf (more than
+    1 % missing) in words."""
+    return 'more than 1 % missing' if np.isinf(us) else duration_text(us)
 
 
 def _spread_us(seconds, name):

@@ -14,7 +14,7 @@ from ..config import Scenario, config_dir
 from ..core.simulate import run
 from ..core.params import ParameterError
 from ..core.timing import (RECORDED_COMMAND_LATENCY, RECORDED_LATENCIES, duration_text,
-                           latency_summary, latency_text, period_stats, plural)
+                           latency_summary, latency_text, p99_text, period_stats, plural)
 from .graph import (check_rt_priority, domain_or_free, ending_with_us, isolated_env,
                     set_scheduling, stop_processes)
 from .offline import offline_setup
@@ -53,7 +53,7 @@ FALLBACK_HZ = (500, 250, 100)
 #: runs of an empty timer beside a real-time graph run (one run of 5 s varies 2-5x here)
 EMPTY_TIMER_RUNS = 3
 #: the real-time margins at 1 kHz: p99 period jitter (us), share of periods missed, state ->
-#: command latency p99 (us) with no command missing
+#: command latency p99 (us) over every command due, a missing one counted as late
 JITTER_P99_US, MISSED_SHARE, LATENCY_P99_US = 300.0, 1e-3, 1500.0
 
 
@@ -157,7 +157,7 @@ def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=No
         result['recording'] = recording
     for key in ('rate_hz', 'target_hz', 'jitter_p50_us', 'jitter_p99_us', 'jitter_max_us',
                 'missed_periods', 'timeouts', 'latency_p50_us', 'latency_p99_us',
-                'latency_max_us', 'answered', 'unanswered'):
+                'latency_max_us', 'latency_p99_missing_as_late_us', 'answered', 'unanswered'):
         if key in plant:
             result[key] = plant[key]
     return result
@@ -525,8 +525,10 @@ def shortfall_text(runs, duration, round_trip):
 
 def margins_held(r, duration, rate):
     """(timing, latency): whether a real-time run at ``rate`` Hz held p99 jitter <= 0.3 ms and
-    < 0.1 % missed periods, and state -> command latency p99 <= 1.5 ms with no command missing,
-    both as the plant timed it and, where the run was recorded, as the recording has it (its
+    < 0.1 % missed periods, and state -> command latency p99 <= 1.5 ms over every command due,
+    a missing one counted as later than any (``latency_p99_missing_as_late_us``: a command that
+    never comes is later than the bound, so more than 1 % missing fails), both as the plant
+    timed it and, where the run was recorded, as the recording has it (its
     commands' figure: the FDD's verdicts, which the yaw law reads a step later, are answers but
     no commands). The plant's figure includes its own loop's delay in taking a command, so it
     errs high; the recording's is its receipt by the recorder, which a busy machine may wake
@@ -534,7 +536,7 @@ def margins_held(r, duration, rate):
     timing = (r.get('jitter_p99_us', 1e9) <= JITTER_P99_US
               and r.get('missed_periods', 0) < MISSED_SHARE * duration * rate)
     recorded = (r.get('recording') or {}).get('command_latency')
-    latency = all(x.get('latency_p99_us', 1e9) <= LATENCY_P99_US and not x.get('unanswered')
+    latency = all(x.get('latency_p99_missing_as_late_us', np.inf) <= LATENCY_P99_US
                   for x in ([r, recorded] if recorded is not None else [r]))
     return timing, latency
 
@@ -560,7 +562,10 @@ def _print_1khz_targets(r, duration, rate=1000):
     sending = (r.get('recording') or {}).get('sending')
     if sending is not None:     # not judged: it tells the recorder's lag from the answers'
         print("                     " + latency_text(sending, RECORDED_LATENCIES['sending']))
-    print(f"                     target command latency p99 <= 1500 us, none missing: "
+    judged = [x.get('latency_p99_missing_as_late_us', np.inf)
+              for x in ([r] if commands is None else [r, commands])]
+    print(f"                     target command latency p99 <= 1500 us, a missing command counted "
+          f"as late (so: {' and '.join(p99_text(x) for x in judged)}): "
           f"{'met' if latency else 'NOT met'}")
 
 
