@@ -1,4 +1,6 @@
 """Simulation-time schedules of the nodes' periodic messages."""
+import os
+
 import numpy as np
 import pytest
 
@@ -214,6 +216,36 @@ def test_the_shortfall_names_each_rates_missed_margins_beside_the_round_trip():
         'two processes alone took p99 1.23 ms in this bench (latency target 1.50 ms)')
     assert shortfall_text(runs, 5.0, {}) == 'margins missed: 1000 Hz timing and latency, 250 Hz latency'
     assert shortfall_text({100: good}, 5.0, {'latency_p99_us': 1.0}) == ''
+    runs[1000]['paced_round_trip'] = {'latency_p99_us': 900.0}      # paced: beside each rate
+    runs[250]['paced_round_trip'] = {'latency_p99_us': 2100.0}
+    assert shortfall_text(runs, 5.0, {'latency_p99_us': 1234.0}) == (
+        'margins missed: 1000 Hz timing and latency, 250 Hz latency; a bare round trip between '
+        'two processes alone, one a period, took p99 900 us at 1000 Hz, 2.10 ms at 250 Hz '
+        '(latency target 1.50 ms)')
+
+
+@pytest.mark.parametrize('rt_priority', [0, 10])
+def test_a_paced_round_trip_sends_one_trip_a_period(rt_priority):
+    """200 trips paced at 200 Hz: the first sent at once, the last 199 periods on, so they take
+    at least 0.995 s (at most 200 trips per second counted over them), every trip timed, each
+    within the wall; this process back under its own scheduling after."""
+    from chassis_lab.tools.bench import paced_round_trip_text, round_trip_rate
+    from chassis_lab.tools.graph import check_rt_priority
+    from chassis_lab.core.params import ParameterError
+    if rt_priority:
+        try:
+            check_rt_priority(rt_priority)
+        except ParameterError as e:
+            pytest.skip(str(e))
+    before = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    r = round_trip_rate(rate=200, rt_priority=rt_priority, trips=200)
+    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
+    assert r['round_trips'] == r['answered'] == 200
+    assert r['round_trips_per_s'] <= 200 / 0.995
+    assert 0.0 < r['latency_p50_us'] <= r['latency_max_us'] < 200 * 1e6 / r['round_trips_per_s']
+    text = paced_round_trip_text(r)
+    assert text.startswith('a bare round trip between two processes alone, one every 5 ms (')
+    assert ('SCHED_FIFO 10' in text) is bool(rt_priority) and ', 200 trips: p50 ' in text
 
 
 def test_the_bare_round_trip_times_each_of_its_trips():

@@ -20,6 +20,8 @@ from .graph import (check_rt_priority, domain_or_free, ending_with_us, isolated_
 from .offline import offline_setup
 
 ROUND_TRIPS = 3000
+#: s of paced round trips beside each real-time rate the whole graph is tried at (at least 200)
+PACED_SECONDS = 2.0
 
 
 WHOLE_GRAPH = 'full_graph_iso3888_rough_outage'
@@ -236,9 +238,18 @@ def ticker_main(rate, duration):
     run_nodes([NodeEntry('bench_ticker', ticker, ())])
 
 
-def round_trip_rate(domain_id=None):
-    """Round trips per second of a JointState between this process and an echo process, in ROS
-    domain ``domain_id`` (None: a free one)."""
+def round_trip_rate(domain_id=None, rate=None, rt_priority=0, trips=ROUND_TRIPS):
+    """Round trips of a JointState between this process and an echo process, in ROS domain
+    ``domain_id`` (None: a free one), ``trips`` of them: back to back (``rate`` None), or one
+    every 1/``rate`` s, the two processes idle between them as a graph's are between its steps;
+    both under SCHED_FIFO ``rt_priority`` (0: the normal scheduler; this process goes back to
+    it after). :func:`~chassis_lab.core.timing.latency_summary` of the trips (from a ping's
+    sending to its echo's arrival) and ``round_trips_per_s`` (trips over the wall time taken).
+
+    Back to back it is the yardstick of the lockstep graph. Paced, it is the least an answer
+    from another process takes at that rate: on this virtual machine a trip's p50 at 100 Hz
+    was twice that at 1 kHz (idle vCPUs are slow to wake), which back to back never shows.
+    """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -250,6 +261,10 @@ def round_trip_rate(domain_id=None):
     echo = subprocess.Popen([sys.executable, '-m', 'chassis_lab.tools.bench', 'echo'],
                             env=ending_with_us(env), stdin=subprocess.DEVNULL,
                             start_new_session=True)
+    own = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    if rt_priority:     # before either starts its middleware's threads: they inherit it
+        set_scheduling(echo.pid, rt_priority)
+        set_scheduling(os.getpid(), rt_priority)
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node('bench_ping', context=context)
@@ -257,13 +272,16 @@ def round_trip_rate(domain_id=None):
     executor.add_node(node)
     qos = QoSProfile(depth=20, reliability=ReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(JointState, 'bench/ping', qos)
-    count, arrivals = [0], []
+    sent, arrivals = [], []
+
+    def send(msg):
+        sent.append(time.perf_counter())
+        pub.publish(msg)
 
     def on_pong(msg):
         arrivals.append(time.perf_counter())
-        count[0] += 1
-        if count[0] < ROUND_TRIPS:
-            pub.publish(msg)
+        if rate is None and len(arrivals) < trips:
+            send(msg)
     node.create_subscription(JointState, 'bench/pong', on_pong, qos)
     try:
         deadline = time.monotonic() + 30
@@ -273,17 +291,49 @@ def round_trip_rate(domain_id=None):
         time.sleep(0.5)
         msg = JointState(name=['a'] * 12, position=[0.0] * 12, velocity=[0.0] * 12, effort=[0.0] * 12)
         start = time.perf_counter()
-        pub.publish(msg)
-        while count[0] < ROUND_TRIPS and time.perf_counter() - start < 60:
-            executor.spin_once(timeout_sec=0.1)
+        if rate is None:
+            send(msg)
+            while len(arrivals) < trips and time.perf_counter() - start < 60:
+                executor.spin_once(timeout_sec=0.1)
+        else:
+            due = start
+            for _ in range(trips):
+                while (left := due - time.perf_counter()) > 0:
+                    time.sleep(left)
+                send(msg)
+                while len(arrivals) < len(sent) and time.perf_counter() - sent[-1] < 1.0:
+                    executor.spin_once(timeout_sec=0.1)
+                if len(arrivals) < len(sent):
+                    break       # an echo lost for a second: the trips so far are the figure
+                due += 1.0 / rate
         wall = time.perf_counter() - start
     finally:
         stop_processes([echo], grace=10.0)     # not left behind, whatever became of it
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-    return {'round_trips': count[0], 'round_trips_per_s': count[0] / wall,
-            **latency_summary(np.diff([start] + arrivals))}
+        if rt_priority:
+            set_scheduling(os.getpid(), own[1], own[0])
+    answered = min(len(sent), len(arrivals))
+    return {'round_trips': len(arrivals), 'round_trips_per_s': len(arrivals) / wall,
+            'rate': rate, 'rt_priority': rt_priority,
+            **latency_summary(np.subtract(arrivals[:answered], sent[:answered]))}
+
+
+def paced_round_trip(rate, domain_id=None, rt_priority=0):
+    """:func:`round_trip_rate` paced at ``rate`` Hz for :data:`PACED_SECONDS` (at least 200
+    trips)."""
+    return round_trip_rate(domain_id, rate, rt_priority, max(int(rate * PACED_SECONDS), 200))
+
+
+def paced_round_trip_text(trip):
+    """One line of a paced :func:`round_trip_rate`: its trips' p50 and p99 beside the latency
+    target."""
+    how = f"SCHED_FIFO {trip['rt_priority']}" if trip['rt_priority'] else 'normal scheduler'
+    return (f"a bare round trip between two processes alone, one every {1e3 / trip['rate']:g} ms "
+            f"({how}), {trip['round_trips']} trips: p50 {_span(trip, 'latency_p50_us')} p99 "
+            f"{_span(trip, 'latency_p99_us')} (latency target {duration_text(LATENCY_P99_US)}; an "
+            "answer from another process takes at least one)")
 
 
 def echo_main():
@@ -379,6 +429,9 @@ def main(args):
         _say(f'an empty timer alone at 1 kHz under SCHED_FIFO {fifo}, {EMPTY_TIMER_RUNS} times ...')
         results['whole_graph_realtime_1khz_rt']['empty_timer'] = empty_timer_runs(
             1000, args.duration, args.domain_id, fifo)
+        _say(f'a bare round trip paced at 1 kHz under SCHED_FIFO {fifo} ...')
+        results['whole_graph_realtime_1khz_rt']['paced_round_trip'] = paced_round_trip(
+            1000, args.domain_id, fifo)
         results['whole_graph_realtime_held'] = _highest_rate_held(
             results['whole_graph_realtime_1khz_rt'], args, fifo)
     results['rt_priority'] = fifo
@@ -490,6 +543,7 @@ def _highest_rate_held(first, args, fifo):
                                    rt_priority=fifo)
             runs[rate]['empty_timer'] = empty_timer_runs(rate, args.duration, args.domain_id,
                                                          fifo)
+            runs[rate]['paced_round_trip'] = paced_round_trip(rate, args.domain_id, fifo)
         if all(margins_held(runs[rate], args.duration, rate)):
             return {'rate_hz': rate, 'runs': runs}
     return {'rate_hz': None, 'runs': runs}
@@ -505,8 +559,9 @@ def machine_short_of(runs, duration):
 
 def shortfall_text(runs, duration, round_trip):
     """Which margins each rate of ``runs`` ({rate: graph run}) missed, beside the bare round
-    trip's p99 (``round_trip``, :func:`round_trip_rate`): an answer from a node in another
-    process takes at least one such trip, however low the rate. '' where every rate held."""
+    trip's p99: paced at each rate where the runs have it (``paced_round_trip``), else back to
+    back (``round_trip``, :func:`round_trip_rate`). An answer from a node in another process
+    takes at least one such trip, however low the rate. '' where every rate held."""
     missed = []
     for rate, r in runs.items():
         names = [name for name, held in zip(('timing', 'latency'), margins_held(r, duration, rate))
@@ -516,7 +571,14 @@ def shortfall_text(runs, duration, round_trip):
     if not missed:
         return ''
     text = 'margins missed: ' + ', '.join(missed)
-    if 'latency_p99_us' in round_trip:
+    paced = {rate: r['paced_round_trip'] for rate, r in runs.items()
+             if 'latency_p99_us' in r.get('paced_round_trip', {})}
+    if paced:
+        text += ('; a bare round trip between two processes alone, one a period, took p99 ' +
+                 ', '.join(f"{duration_text(t['latency_p99_us'])} at {rate} Hz"
+                           for rate, t in paced.items()) +
+                 f" (latency target {duration_text(LATENCY_P99_US)})")
+    elif 'latency_p99_us' in round_trip:
         text += (f"; the bare round trip between two processes alone took p99 "
                  f"{duration_text(round_trip['latency_p99_us'])} in this bench (latency target "
                  f"{duration_text(LATENCY_P99_US)})")
@@ -550,6 +612,8 @@ def _print_1khz_targets(r, duration, rate=1000):
           f"({100 * missed:.2f} %): {'met' if timing else 'NOT met'}")
     if 'empty_timer' in r:
         print('                     ' + empty_timer_text(r['empty_timer'], duration))
+    if 'paced_round_trip' in r:
+        print('                     ' + paced_round_trip_text(r['paced_round_trip']))
     print("                     " + latency_text(
         r, 'state -> command latency at the plant (publishing a state to its loop taking the '
         'command)'))
