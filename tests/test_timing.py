@@ -140,6 +140,24 @@ def test_recorded_latency_is_answer_receipt_minus_state_sending():
     assert recorded_latency(states, answers, [('both', ('a', 'b'))])['both'] == out['all']
 
 
+def test_recorded_latencies_print_the_commands_first():
+    """The commands' line (the judged one), then every answer's to the receipt and to the
+    sending, each as latency_text has it; only those the run has."""
+    from chassis_lab.core.timing import (RECORDED_COMMAND_LATENCY, RECORDED_LATENCIES,
+                                         latency_text, recorded_latency_lines)
+    states = [(10, 100), (20, 200), (30, 300)]
+    receipt = recorded_latency(states, {'a': [(10, 150)], 'b': [(10, 120), (20, 260)]},
+                               [('commands', ('b',))])
+    sending = recorded_latency(states, {'a': [(10, 110)], 'b': [(10, 105), (20, 230)]},
+                               [('commands', ('b',))])
+    assert recorded_latency_lines({'latency': receipt, 'sending': sending}) == [
+        latency_text(receipt['commands'], RECORDED_COMMAND_LATENCY),
+        latency_text(receipt['all'], RECORDED_LATENCIES['latency']),
+        latency_text(sending['all'], RECORDED_LATENCIES['sending'])]
+    assert len(recorded_latency_lines({'latency': receipt})) == 2
+    assert recorded_latency_lines({'latency': None, 'sending': None}) == []
+
+
 def test_real_time_margins():
     """p99 jitter <= 300 us and under 0.1 % of the periods missed (5 s at 1 kHz: at most 4; at
     100 Hz: none), command latency p99 <= 1500 us over every command due, a missing one counted
@@ -159,11 +177,11 @@ def test_real_time_margins():
     assert margins_held({**run, **latency(1.6)}, 5.0, 1000) == (True, False)
     assert margins_held({'jitter_p99_us': 0.0, 'missed_periods': 0}, 5.0, 1000) == (True, False)
     verdicts_late = latency(2.5, missing=3000)                     # all answers: not judged
-    recorded = {'command_latency': latency(1.6)}
+    recorded = {'latency': {'commands': latency(1.6)}}
     assert margins_held(dict(run, recording=recorded), 5.0, 1000) == (True, False)
-    recorded = {'command_latency': latency(0.9, missing=51)}
+    recorded = {'latency': {'commands': latency(0.9, missing=51)}}
     assert margins_held(dict(run, recording=recorded), 5.0, 1000) == (True, False)
-    recorded = {'command_latency': latency(0.9, missing=1), 'latency': verdicts_late}
+    recorded = {'latency': {'commands': latency(0.9, missing=1), 'all': verdicts_late}}
     assert margins_held(dict(run, recording=recorded), 5.0, 1000) == (True, True)
     assert margins_held({**run, **latency(1.6), 'recording': recorded}, 5.0, 1000) == (True, False)
 
@@ -209,7 +227,7 @@ def test_the_shortfall_names_each_rates_missed_margins_beside_the_round_trip():
     from chassis_lab.tools.bench import shortfall_text
     good = {'jitter_p99_us': 100.0, 'missed_periods': 0, **latency_summary([8e-4] * 99, 0)}
     runs = {1000: {**good, 'jitter_p99_us': 900.0, **latency_summary([8e-4] * 97, 3)},
-            250: dict(good, recording={'command_latency': latency_summary([1.6e-3] * 99, 0)}),
+            250: dict(good, recording={'latency': {'commands': latency_summary([1.6e-3] * 99, 0)}}),
             100: good}
     assert shortfall_text(runs, 5.0, {'latency_p99_us': 1234.0}) == (
         'margins missed: 1000 Hz timing and latency, 250 Hz latency; the bare round trip between '

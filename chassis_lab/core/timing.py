@@ -101,6 +101,18 @@ RECORDED_COMMAND_LATENCY = ("state -> command latency from the recording (a comm
                             "the recorder minus its state's sending)")
 
 
+def recorded_latency_lines(latencies):
+    """The lines a run's recorded latencies print as: the commands' (the one the targets judge),
+    then every answer's to the receipt and to the sending. ``latencies``: {key of
+    :data:`RECORDED_LATENCIES`: a :func:`recorded_latency` with the group ``'commands'``, or
+    None}."""
+    lines = []
+    if latencies.get('latency'):
+        lines.append(latency_text(latencies['latency']['commands'], RECORDED_COMMAND_LATENCY))
+    return lines + [latency_text(latencies[key]['all'], what)
+                    for key, what in RECORDED_LATENCIES.items() if latencies.get(key)]
+
+
 def recorded_latency(states, answers, groups=()):
     """State-to-answer latency as a recording shows it: an answer's receipt at the recorder
     minus the sending of the state it answers (same stamp) by the plant.

@@ -13,8 +13,8 @@ import numpy as np
 from ..config import Scenario, config_dir
 from ..core.simulate import run
 from ..core.params import ParameterError
-from ..core.timing import (RECORDED_COMMAND_LATENCY, RECORDED_LATENCIES, duration_text,
-                           latency_summary, latency_text, p99_text, period_stats, plural)
+from ..core.timing import (duration_text, latency_summary, latency_text, p99_text, period_stats,
+                           plural, recorded_latency_lines)
 from .graph import (check_rt_priority, domain_or_free, ending_with_us, isolated_env,
                     set_scheduling, stop_processes)
 from .offline import offline_setup
@@ -145,9 +145,8 @@ def graph_run(duration, mode, rate=None, record=False, whole=False, domain_id=No
                          'heave_acc_rms': metrics['heave_acc_rms'],
                          'missing_states': info['recording']['missing_states'],
                          'dropped': info['recording']['dropped'],
-                         'latency': (info['recording']['latency'] or {}).get('all'),
-                         'command_latency': (info['recording']['latency'] or {}).get('commands'),
-                         'sending': (info['recording']['sending'] or {}).get('all')}
+                         'latency': info['recording']['latency'],
+                         'sending': info['recording']['sending']}
     plant = info.get('plant', {})
     loop_wall = max(plant.get('wall_s', 1e-9), 1e-9)   # the plant's own loop, without start-up
     result = {'sim_s': duration, 'loop_wall_s': loop_wall, 'real_time_factor': duration / loop_wall,
@@ -597,10 +596,16 @@ def margins_held(r, duration, rate):
     late."""
     timing = (r.get('jitter_p99_us', 1e9) <= JITTER_P99_US
               and r.get('missed_periods', 0) < MISSED_SHARE * duration * rate)
-    recorded = (r.get('recording') or {}).get('command_latency')
     latency = all(x.get('latency_p99_missing_as_late_us', np.inf) <= LATENCY_P99_US
-                  for x in ([r, recorded] if recorded is not None else [r]))
+                  for x in _judged_latencies(r))
     return timing, latency
+
+
+def _judged_latencies(r):
+    """The state -> command latencies a real-time run is judged on: the plant's (``r``) and,
+    where it was recorded, the recording's commands'."""
+    commands = ((r.get('recording') or {}).get('latency') or {}).get('commands')
+    return [r] if commands is None else [r, commands]
 
 
 def _print_1khz_targets(r, duration, rate=1000):
@@ -617,17 +622,11 @@ def _print_1khz_targets(r, duration, rate=1000):
     print("                     " + latency_text(
         r, 'state -> command latency at the plant (publishing a state to its loop taking the '
         'command)'))
-    commands = (r.get('recording') or {}).get('command_latency')
-    if commands is not None:    # the issue's own measure; both are judged
-        print("                     " + latency_text(commands, RECORDED_COMMAND_LATENCY))
-    recorded = (r.get('recording') or {}).get('latency')
-    if recorded is not None:    # the verdicts too: not judged
-        print("                     " + latency_text(recorded, RECORDED_LATENCIES['latency']))
-    sending = (r.get('recording') or {}).get('sending')
-    if sending is not None:     # not judged: it tells the recorder's lag from the answers'
-        print("                     " + latency_text(sending, RECORDED_LATENCIES['sending']))
-    judged = [x.get('latency_p99_missing_as_late_us', np.inf)
-              for x in ([r] if commands is None else [r, commands])]
+    # the commands' is judged beside the plant's; every answer's (the verdicts too) is not, nor
+    # that to the sending (it tells the recorder's lag from the answers')
+    for line in recorded_latency_lines(r.get('recording') or {}):
+        print("                     " + line)
+    judged = [x.get('latency_p99_missing_as_late_us', np.inf) for x in _judged_latencies(r)]
     print(f"                     target command latency p99 <= 1500 us, a missing command counted "
           f"as late (so: {' and '.join(p99_text(x) for x in judged)}): "
           f"{'met' if latency else 'NOT met'}")

@@ -16,7 +16,7 @@ from ..core.params import ParameterError, comma_list, describe
 from ..core.reference import BETA_MAX_2DOF
 from ..core.scenario import PLANT_PARAMS
 from ..core.statefbk import DesignError
-from ..core.timing import RECORDED_COMMAND_LATENCY, RECORDED_LATENCIES, latency_text, timing_text
+from ..core.timing import recorded_latency_lines, timing_text
 from . import cli_args as checks
 from .fault_table import FAULT_KINDS
 from .report import metric_descriptions, metrics_table, run_notes
@@ -404,13 +404,8 @@ def cmd_run(args):
                   f"it start-up; the run {info['real_time_factor']:.2f}x real time)")
             if info.get('plant', {}).get('mode') == 'realtime':
                 print(f"{name}: {timing_text(info['plant'])}")
-            recording = info.get('recording') or {}
-            if recording.get('latency'):
-                print(f"{name}: " + latency_text(recording['latency']['commands'],
-                                                 RECORDED_COMMAND_LATENCY))
-            for key, what in RECORDED_LATENCIES.items():
-                if recording.get(key):
-                    print(f"{name}: " + latency_text(recording[key]['all'], what))
+            for line in recorded_latency_lines(info.get('recording') or {}):
+                print(f"{name}: {line}")
         if 'report' in extra:
             print(f"comparison report: {extra['report']}")
 
