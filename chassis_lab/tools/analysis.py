@@ -31,6 +31,8 @@ ANSWER_TOPICS = ('/' + controllers.SUSPENSION_TOPIC, '/' + controllers.TORQUE_TO
 #: the answers that are commands, whose latency the recorded figures give also as group
 #: 'commands' (the verdicts on fdd/faults are read by the yaw law one step later)
 COMMAND_TOPICS = ANSWER_TOPICS[:2]
+#: the groups of answer topics the recorded latencies give beside each topic and 'all'
+LATENCY_GROUPS = (('commands', COMMAND_TOPICS),)
 LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 
 
@@ -142,8 +144,7 @@ class RecordedRun:
         timed: the plant sends it again and again until every controller has answered (the
         start-up handshake)."""
         times = self._answer_times
-        return None if times is None else recorded_latency(times[0], times[1],
-                                                            [('commands', COMMAND_TOPICS)])
+        return None if times is None else recorded_latency(times[0], times[1], LATENCY_GROUPS)
 
     @cached_property
     def answer_sending(self):
@@ -151,8 +152,7 @@ class RecordedRun:
         receipt at the recorder: the answering nodes' own delay, without the answer's delivery
         (to the recorder, which a busy machine may wake late)."""
         times = self._answer_times
-        return None if times is None else recorded_latency(times[0], times[2],
-                                                            [('commands', COMMAND_TOPICS)])
+        return None if times is None else recorded_latency(times[0], times[2], LATENCY_GROUPS)
 
     @property
     def recorded_latencies(self):
