@@ -1,4 +1,4 @@
-"""nodes.runtime.LeanExecutor: one wait per wake-up, then every ready timer, subscription and
+"""nodes.runtime.LeanExecutor: one wait per wake-up, then every ready subscription, timer and
 service called in place (rclpy's SingleThreadedExecutor takes two waits a callback); a node
 with something it does not handle itself (a client) still spins, through rclpy's path."""
 import threading
@@ -151,6 +151,34 @@ def test_the_nodes_of_a_process_are_called_in_the_order_they_were_added(context)
         executor.shutdown()
         for node in (*nodes, talker):
             node.destroy_node()
+
+
+def test_a_message_and_a_timer_ready_at_one_wake_up_the_message_goes_first(context):
+    """A message waiting when the timer of its node (the node added first) comes due: the
+    subscription is called first, then the timer, in the one wake-up (a plant's late tick
+    after the controller in its process has answered the state)."""
+    executor = LeanExecutor(context=context)
+    called = []
+    node = LeanNode('first_ticker', context=context)
+    node.create_timer(0.2, lambda: called.append('timer'))
+    listener = LeanNode('first_listener', context=context)
+    listener.create_subscription(String, 'first/topic', lambda m: called.append('message'), 10)
+    for n in (node, listener):
+        executor.add_node(n)
+    talker = LeanNode('first_talker', context=context)
+    pub = talker.create_publisher(String, 'first/topic', 10)
+    try:
+        deadline = time.monotonic() + 20
+        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        pub.publish(String(data='one'))
+        time.sleep(0.5)                      # delivered, and the timer due, before the wait
+        executor.spin_once(timeout_sec=0.1)
+        assert called == ['message', 'timer']
+    finally:
+        executor.shutdown()
+        for n in (node, listener, talker):
+            n.destroy_node()
 
 
 def test_rclpys_path_too_never_waits_blindly_forever(context):

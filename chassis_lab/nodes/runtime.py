@@ -113,9 +113,16 @@ class _WaitPlan:
 
 
 class LeanExecutor(SingleThreadedExecutor):
-    """A single-threaded executor that waits once per wake-up and then calls every ready timer,
-    subscription and service of its nodes in place, in that order, node by node in the order
-    they were added.
+    """A single-threaded executor that waits once per wake-up and then calls every ready
+    subscription, timer and service of its nodes in place, in that order, node by node in the
+    order they were added.
+
+    Messages before timers: a wake-up that finds a state and the plant's tick both ready (the
+    process was late) answers the state before the tick sends the next, and the plant takes a
+    command that came before its tick in that tick. With timers first, a controller in the
+    plant's process found two states waiting after every such wake-up and, answering the newest
+    only, left the older unanswered: 270–430 of 5 000 states in the whole graph at 1 kHz, none
+    with messages first.
 
     rclpy's SingleThreadedExecutor makes a task of each callback and triggers its own guard
     condition before and after it, so each callback is followed by a second wait that finds
@@ -199,13 +206,6 @@ class LeanExecutor(SingleThreadedExecutor):
         ready_timers = wait_set.get_ready_entities('timer')
         ready_subs = wait_set.get_ready_entities('subscription')
         ready_services = wait_set.get_ready_entities('service')
-        for timer in timers if ready_timers else ():
-            if timer.handle.pointer in ready_timers:
-                with timer.handle:
-                    if not timer.handle.is_timer_ready():
-                        continue
-                    timer.handle.call_timer()
-                timer.callback()
         for sub in subs if ready_subs else ():
             if sub.handle.pointer in ready_subs:
                 with sub.handle:
@@ -215,6 +215,13 @@ class LeanExecutor(SingleThreadedExecutor):
                         sub.callback(taken[0])
                     else:
                         sub.callback(*taken)
+        for timer in timers if ready_timers else ():
+            if timer.handle.pointer in ready_timers:
+                with timer.handle:
+                    if not timer.handle.is_timer_ready():
+                        continue
+                    timer.handle.call_timer()
+                timer.callback()
         for service in services if ready_services else ():
             if service.handle.pointer in ready_services:
                 with service.handle:
