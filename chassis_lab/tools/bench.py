@@ -246,8 +246,9 @@ def round_trip_rate(domain_id=None, rate=None, rt_priority=0, trips=ROUND_TRIPS)
     sending to its echo's arrival) and ``round_trips_per_s`` (trips over the wall time taken).
 
     Back to back it is the yardstick of the lockstep graph. Paced, it is the least an answer
-    from another process takes at that rate: on this virtual machine a trip's p50 at 100 Hz
-    was twice that at 1 kHz (idle vCPUs are slow to wake), which back to back never shows.
+    from another process takes at that rate: on the virtual machine of docs/performance.md a
+    trip's p50 at 100 Hz was twice that at 1 kHz (idle vCPUs are slow to wake), which back to
+    back never shows.
     """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
