@@ -592,11 +592,15 @@ def diagnostics_msg(stamp_ns, name, level, message, values):
 
 def status_values(status):
     """{key: value} of a diagnostic_msgs/DiagnosticStatus, each value an int or a float where
-    it reads as one (:func:`diagnostics_msg` wrote it with ``str``), else the text."""
+    it reads as one (:func:`diagnostics_msg` wrote it with ``str``), None where it is 'None'
+    (a figure there is none of, such as a p99 with over 1 % of its answers missing), else the
+    text."""
     return {kv.key: _number(kv.value) for kv in status.values}
 
 
 def _number(text):
+    if text == 'None':
+        return None
     for kind in (int, float):
         try:
             return kind(text)

@@ -103,7 +103,8 @@ def test_diagnostics_carry_key_values():
 
 def test_status_values_read_back_as_numbers_where_they_are():
     values = {'dropped': 3, 'rate_hz': 999.25, 'jitter_p99_us': 1e-7, 'passive': 'none',
-              'mode': 'realtime', 'passive_topics': 'suspension/force_cmd,dyc/torque_cmd'}
+              'mode': 'realtime', 'passive_topics': 'suspension/force_cmd,dyc/torque_cmd',
+              'latency_p99_missing_as_late_us': None}
     msg = mu.diagnostics_msg(5, 'plant_node', mu.LEVEL_OK, 'x', values)
     read = mu.status_values(msg.status[0])
     assert read == values

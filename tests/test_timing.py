@@ -1,4 +1,5 @@
 """Simulation-time schedules of the nodes' periodic messages."""
+import json
 import os
 
 import numpy as np
@@ -42,16 +43,20 @@ def test_latency_summary_in_microseconds():
 @pytest.mark.parametrize('answered,missing,p99_ms', [
     (100, 0, 99.0),             # 1..100 ms: the 99th of 100 by the nearest rank
     (99, 1, 99.0),              # the one missing is the 100th: the p99 is the last that came
-    (98, 2, np.inf),            # 2 % missing: 99 % of the answers due never came in any time
+    (98, 2, None),              # 2 % missing: 99 % of the answers due never came in any time
     (199, 1, 198.0),            # the 198th of 200
-    (0, 3, np.inf)])
+    (0, 3, None)])
 def test_p99_counts_a_missing_answer_as_later_than_any(answered, missing, p99_ms):
     """Latencies of 1, 2, ... ms, and ``missing`` answers that never came: the p99 over every
-    answer due is the least latency that 99 % of them came within, so inf past 1 % missing;
+    answer due is the least latency that 99 % of them came within, so none past 1 % missing;
     p50/p99/max still describe the answers that came."""
     out = latency_summary(np.arange(1, answered + 1) * 1e-3, missing)
     assert out['unanswered'] == missing
-    assert out['latency_p99_missing_as_late_us'] == pytest.approx(p99_ms * 1e3)
+    if p99_ms is None:
+        assert out['latency_p99_missing_as_late_us'] is None
+        assert json.loads(json.dumps(out, allow_nan=False)) == out      # strict JSON
+    else:
+        assert out['latency_p99_missing_as_late_us'] == pytest.approx(p99_ms * 1e3)
     if answered:
         assert out['latency_max_us'] == pytest.approx(answered * 1e3)
     assert latency_summary([], 0) == {'unanswered': 0}
@@ -108,7 +113,7 @@ def test_answer_times_count_late_answers_and_missing_ones():
     out = times.summary()
     assert out['answered'] == 3 and out['unanswered'] == 3
     assert out['latency_p50_us'] == pytest.approx(5e5) and out['latency_max_us'] == pytest.approx(7e5)
-    assert out['latency_p99_missing_as_late_us'] == np.inf
+    assert out['latency_p99_missing_as_late_us'] is None
     # at 3.5 with 1.6 of grace, state 3 (published at 2.0) may still be answered: only b's
     # given-up answer to state 1 is missing; with 1.4 of grace, state 3's two answers are too
     assert times.summary(end=3.5, grace=1.6)['unanswered'] == 1
@@ -130,7 +135,7 @@ def test_recorded_latency_is_answer_receipt_minus_state_sending():
     assert out['b'] == {'answered': 1, 'latency_p50_us': pytest.approx(0.005),
                         'latency_p99_us': pytest.approx(0.005),
                         'latency_max_us': pytest.approx(0.005), 'unanswered': 2,
-                        'latency_p99_missing_as_late_us': np.inf}     # 2 of 3 missing
+                        'latency_p99_missing_as_late_us': None}     # 2 of 3 missing
     assert out['all']['answered'] == 3 and out['all']['unanswered'] == 3
     assert out['all']['latency_max_us'] == pytest.approx(0.13)
     assert recorded_latency(states, {}) == {'all': {'unanswered': 0}}

@@ -33,16 +33,17 @@ def latency_summary(seconds, unanswered=None):
     ``latency_p99_missing_as_late_us``: the p99 over every answer due, a missing one counted as
     later than any (an answer that never comes is later than every bound), by the nearest rank
     (numpy's 'inverted_cdf': the least latency that at least 99 % of the answers due came
-    within), so inf once more than 1 % are missing. The margins judge it; p50/p99/max describe
-    the answers that came.
+    within), so None once more than 1 % are missing (no latency is that p99; and JSON, where
+    the figures go, has no infinity). The margins judge it; p50/p99/max describe the answers
+    that came.
     """
     out = {}
     if unanswered is not None:
         out['unanswered'] = unanswered
         due = np.concatenate([np.asarray(seconds, dtype=float), np.full(unanswered, np.inf)])
         if due.size:
-            out['latency_p99_missing_as_late_us'] = float(
-                np.percentile(due, 99, method='inverted_cdf') * 1e6)
+            p99 = float(np.percentile(due, 99, method='inverted_cdf'))
+            out['latency_p99_missing_as_late_us'] = None if np.isinf(p99) else p99 * 1e6
     if not len(seconds):
         return out
     return {'answered': len(seconds), **_spread_us(seconds, 'latency'), **out}
@@ -188,16 +189,15 @@ def latency_text(stats, what='state -> command latency'):
     text = (f"{what} p50 {duration_text(stats['latency_p50_us'])} p99 "
             f"{duration_text(stats['latency_p99_us'])}, "
             f"{plural(stats.get('unanswered', 0), 'answer')} missing")
-    late = stats.get('latency_p99_missing_as_late_us')
-    if stats.get('unanswered') and late is not None:
-        text += f' (p99 with them as late: {p99_text(late)})'
+    if stats.get('unanswered') and 'latency_p99_missing_as_late_us' in stats:
+        text += f" (p99 with them as late: {p99_text(stats['latency_p99_missing_as_late_us'])})"
     return text
 
 
 def p99_text(us):
-    """A p99 (µs) that counts missing answers as late, as :func:`duration_text`; inf (more than
-    1 % missing) in words."""
-    return 'more than 1 % missing' if np.isinf(us) else duration_text(us)
+    """A p99 (µs) that counts missing answers as late, as :func:`duration_text`; None (more
+    than 1 % missing) in words."""
+    return 'more than 1 % missing' if us is None else duration_text(us)
 
 
 def _spread_us(seconds, name):

@@ -597,7 +597,8 @@ def margins_held(r, duration, rate):
     late."""
     timing = (r.get('jitter_p99_us', 1e9) <= JITTER_P99_US
               and r.get('missed_periods', 0) < MISSED_SHARE * duration * rate)
-    latency = all(x.get('latency_p99_missing_as_late_us', np.inf) <= LATENCY_P99_US
+    latency = all(x.get('latency_p99_missing_as_late_us') is not None
+                  and x['latency_p99_missing_as_late_us'] <= LATENCY_P99_US
                   for x in _judged_latencies(r))
     return timing, latency
 
@@ -627,7 +628,7 @@ def _print_1khz_targets(r, duration, rate=1000):
     # that to the sending (it tells the recorder's lag from the answers')
     for line in recorded_latency_lines(r.get('recording') or {}):
         print("                     " + line)
-    judged = [x.get('latency_p99_missing_as_late_us', np.inf) for x in _judged_latencies(r)]
+    judged = [x.get('latency_p99_missing_as_late_us') for x in _judged_latencies(r)]
     print(f"                     target command latency p99 <= 1500 us, a missing command counted "
           f"as late (so: {' and '.join(p99_text(x) for x in judged)}): "
           f"{'met' if latency else 'NOT met'}")
