@@ -127,6 +127,26 @@ def test_ctrl_c_stops_every_node(tmp_path):
     assert 'the run did not finish' in summary and 'states missing' not in summary
 
 
+def test_a_ctrl_c_inside_rclpys_conversion_of_a_message_is_the_ctrl_c():
+    """A KeyboardInterrupt raised while rclpy converts a message it takes comes out of the call
+    as pybind11's RuntimeError (seen once in test_ctrl_c_stops_every_node: exit code 1 and a
+    traceback, not 130): after a SIGINT or SIGTERM the launcher takes it for the Ctrl-C; before
+    any, it is the error it says."""
+    from chassis_lab.tools import launcher
+
+    class Converting:
+        def spin_once(self, timeout_sec=None):
+            raise RuntimeError("Unable to convert call argument '0' to Python object")
+    launcher._signalled.clear()
+    with pytest.raises(RuntimeError):
+        launcher._spin(Converting())
+    with pytest.raises(KeyboardInterrupt):
+        launcher._raise_interrupt(signal.SIGINT, None)
+    with pytest.raises(KeyboardInterrupt):
+        launcher._spin(Converting())
+    launcher._signalled.clear()
+
+
 def test_nodes_end_when_the_launcher_is_killed(tmp_path):
     """SIGKILL gives the launcher no chance to stop its nodes (each in its own session): they
     must end on their own (the parent-death signal), the recorder among them."""

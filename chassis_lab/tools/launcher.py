@@ -80,7 +80,10 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
 
     below = max(rt_priority - 1, 1) if rt_priority else 0
     procs = NodeProcesses(out / 'logs', env, below)
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    _signalled.clear()
+    # (a SIGINT ignored, as in a background job of a shell, stays ignored)
+    previous = {sig: signal.signal(sig, _raise_interrupt) for sig in (signal.SIGINT, signal.SIGTERM)
+                if not (sig == signal.SIGINT and signal.getsignal(sig) == signal.SIG_IGN)}
     context = rclpy.Context()   # our own, so a caller's rclpy is left alone
     rclpy.init(context=context)
     observer = StateObserver(OBSERVER_NODE, context=context)
@@ -119,7 +122,7 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         # the run proper: from its first state to its last (not the plant's exit after it)
         first_state = last_state = None
         while plant.poll() is None:
-            executor.spin_once(timeout_sec=0.05)
+            _spin(executor)
             now = time.monotonic()
             if first_state is None and observer.received:
                 first_state = now
@@ -138,7 +141,7 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         plant_exit = time.monotonic()
         drain_until = plant_exit + 3.0
         while observer.received < published and time.monotonic() < drain_until:
-            executor.spin_once(timeout_sec=0.05)
+            _spin(executor)
         end = time.monotonic()
         if last_state is None and observer.received >= published:
             last_state = end
@@ -164,7 +167,8 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         executor.shutdown()
         observer.destroy_node()
         rclpy.try_shutdown(context=context)
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         if rt_priority:
             set_scheduling(os.getpid(), *before)
 
@@ -331,12 +335,30 @@ def _spin_until(executor, procs, condition, what, timeout=15.0, fail=True, toler
                 raise RunError(f'gave up waiting {timeout:g} s for {what}')
             print(f'warning: gave up waiting {timeout:g} s for {what}', file=sys.stderr)
             return
-        executor.spin_once(timeout_sec=0.05)
+        _spin(executor)
         _check_exits(procs, f'while waiting for {what}', tolerate)
 
 
+#: the signals :func:`_raise_interrupt` has taken in this run
+_signalled = []
+
+
 def _raise_interrupt(signum, frame):
+    _signalled.append(signum)
     raise KeyboardInterrupt
+
+
+def _spin(executor):
+    """One wait of the observer's executor. A Ctrl-C (or SIGTERM) whose KeyboardInterrupt is
+    raised while rclpy converts a message it takes (pybind11 calling the message's Python code)
+    comes out of that call as a RuntimeError ("Unable to convert call argument '0' to Python
+    object"): after a signal it is taken for the KeyboardInterrupt it was."""
+    try:
+        executor.spin_once(timeout_sec=0.05)
+    except RuntimeError:
+        if _signalled:
+            raise KeyboardInterrupt from None
+        raise
 
 
 def _check_exits(procs, when, tolerate=()):
