@@ -207,11 +207,16 @@ def empty_timer_text(timer, duration):
     p99 = [r.get('jitter_p99_us', 0.0) for r in runs]
     missed = [r.get('missed_periods', 0) for r in runs]
     held = sum(margins_held(r, duration, rate)[0] for r in runs)
-    how = f"SCHED_FIFO {timer['rt_priority']}" if timer['rt_priority'] else 'normal scheduler'
-    return (f"an empty timer alone at {rate} Hz ({how}), {len(runs)} runs of {duration:g} s: "
+    return (f"an empty timer alone at {rate} Hz ({_scheduling_text(timer['rt_priority'])}), {len(runs)} runs of {duration:g} s: "
             f"jitter p99 {duration_text(min(p99))}–{duration_text(max(p99))}, missed "
             f"{min(missed)}–{max(missed)} periods: the timing margins held in {held} of "
             f"{len(runs)}")
+
+
+def _scheduling_text(rt_priority):
+    """The scheduling a measurement ran under, in words: SCHED_FIFO and its priority, or the
+    normal scheduler (0)."""
+    return f"SCHED_FIFO {rt_priority}" if rt_priority else 'normal scheduler'
 
 
 def ticker_main(rate, duration):
@@ -329,9 +334,8 @@ def paced_round_trip(rate, domain_id=None, rt_priority=0):
 def paced_round_trip_text(trip):
     """One line of a paced :func:`round_trip_rate`: its trips' p50 and p99 beside the latency
     target."""
-    how = f"SCHED_FIFO {trip['rt_priority']}" if trip['rt_priority'] else 'normal scheduler'
     return (f"a bare round trip between two processes alone, one every {1e3 / trip['rate']:g} ms "
-            f"({how}), {trip['round_trips']} trips: p50 {_span(trip, 'latency_p50_us')} p99 "
+            f"({_scheduling_text(trip['rt_priority'])}), {trip['round_trips']} trips: p50 {_span(trip, 'latency_p50_us')} p99 "
             f"{_span(trip, 'latency_p99_us')} (latency target {duration_text(LATENCY_P99_US)}; an "
             "answer from another process takes at least one)")
 
