@@ -269,8 +269,9 @@ def build_parser():
         'misses where every one of those runs missed too is named as one where the machine falls '
         'short; and a bare round trip between two processes paced at that rate, one a period for '
         '2 s: the least an answer from another process takes there (idle processors wake '
-        'slowly, so it grows as the rate falls). Takes about six minutes at the machine\'s normal speed (a minute more for each '
-        'rate tried; up to 12 on a slow day); keep the machine otherwise idle.')
+        'slowly, so it grows as the rate falls). Takes about six minutes at the machine\'s '
+        'normal speed (a minute more for each rate tried; up to 12 on a slow day); keep the '
+        'machine otherwise idle.')
     bench.add_argument('--duration', type=checks.bench_duration, default=5.0,
                        help='simulated seconds per graph measurement (default 5)')
     bench.add_argument('--rt-priority', type=checks.bench_rt_priority,
