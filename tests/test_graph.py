@@ -107,9 +107,9 @@ def test_ctrl_c_stops_every_node(tmp_path):
                                domain(), '--out', out, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE)
     deadline = time.monotonic() + 60
-    while len(processes_mentioning(str(out / 'params.yaml'))) < 2 and time.monotonic() < deadline:
+    while len(processes_mentioning(str(out / 'params.yaml'))) < 3 and time.monotonic() < deadline:
         time.sleep(0.2)
-    assert len(processes_mentioning(str(out / 'params.yaml'))) == 2   # plant and controller
+    assert len(processes_mentioning(str(out / 'params.yaml'))) == 3   # recorder, controller, plant
     log = out / 'logs' / 'plant_node.log'
     while time.monotonic() < deadline and not (log.exists() and 'run started' in log.read_text()):
         time.sleep(0.1)

@@ -287,3 +287,57 @@ def test_passive_to_the_end_names_each_topic_with_its_share_of_the_run():
         '`suspension/force_cmd` from t = 4.000 s (20 % of the run)')
     assert passive_to_the_end({'passive': 'none', 'passive_since': 'none'}, 5.0) == ''
     assert passive_to_the_end({'passive': 'a,b', 'passive_since': '1.0'}, 5.0) == ''
+
+
+def test_a_recorder_started_last_records_the_first_state_and_command(tmp_path):
+    """plant_node and suspension_lqr_node first, recorder_node last: the plant waits until its
+    writers have matched the recorder it names in ``recorders`` (seen in the graph is not
+    enough), the controller holds its first answer until its own writers have, so the recording
+    starts at state 0 and command 0 and has every one."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from chassis_lab import msgs_util as mu
+    from chassis_lab.bag.recorder import RECORDER_NODE
+    from chassis_lab.tools.launcher import graph_parameters
+    from rosgraph import node_processes
+    scenario = Scenario(BUMP, ['duration=0.5'])
+    steps = 501
+    sections = graph_parameters(scenario, ['lqr'], recording=tmp_path / 'late.mcap')
+    sections['plant_node'].update(state_subscribers='suspension_lqr_node',
+                                  stats_file=str(tmp_path / 'stats.json'))
+    received = {}
+
+    def on_diagnostics(msg):
+        for status in msg.status:
+            if status.name == RECORDER_NODE:
+                received.update(mu.status_values(status))
+
+    with graph_node('late_recorder_watch') as (node, ex), \
+            node_processes(tmp_path, sections) as (procs, params):
+        node.create_subscription(DiagnosticArray, 'diagnostics', on_diagnostics, 10)
+        plant = procs.start('plant_node', [params])
+        procs.start('suspension_lqr_node', [params])
+        # all there but the recorder: the plant would start now if it did not wait for it
+        assert spin_until(ex, lambda: node.count_publishers('/suspension/force_cmd')
+                          and node.count_subscribers('/vehicle/state')
+                          and node.count_publishers('/vehicle/state'), 60)
+        spin_until(ex, lambda: False, 1.0)
+        assert plant.poll() is None
+        procs.start(RECORDER_NODE, [params])
+        assert spin_until(ex, lambda: plant.poll() is not None, 60), 'the plant did not finish'
+        assert plant.returncode == 0, procs.log_tail('plant_node')
+        assert spin_until(ex, lambda: int(received.get('/vehicle/state received', 0)) >= steps
+                          and int(received.get('/suspension/force_cmd received', 0)) >= steps, 30)
+    run = load_run(tmp_path / 'late.mcap')
+    assert [s.stamp_ns for s in run.snapshots] == [k * 1_000_000 for k in range(steps)]
+    commands, _ = rosbags_messages(tmp_path / 'late.mcap')
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+              for _, m in commands['/suspension/force_cmd']]
+    assert sorted(set(stamps)) == [k * 1_000_000 for k in range(steps)]
+    # the plant's account: every reader there at the start, one state a step and those re-sent
+    stats = json.loads((tmp_path / 'stats.json').read_text())
+    readers = stats['readers']
+    assert readers['/clock'] == {'sent': steps, 'readers': 1, 'readers_at_start': 1,
+                                 'late_matches': []}
+    assert readers['/vehicle/state']['sent'] == steps + stats['resent']
+    assert readers['/vehicle/state']['readers_at_start'] == 2       # the controller, the recorder
+    assert all(r['late_matches'] == [] for r in readers.values())

@@ -129,3 +129,23 @@ def test_loop_until_ctrl_c():
             _, err = proc.communicate(timeout=20)
     assert proc.returncode == 0 and 'stopped (Ctrl-C)' in err, err
     assert [m.data for m in got[:25]] == [f'Hello, world! {i % 10}' for i in range(25)]
+
+
+def test_a_subscriber_there_before_the_replay_gets_every_message():
+    """No --wait-for: the replay gives discovery --delay (4 s) to find the subscribers there are
+    and starts once its writers have matched each; the first messages go to a subscriber that
+    existed before it, play after play (a fixed 1 s lost them now and then: discovery of an
+    existing participant takes up to one 3 s announcement period when its first exchange is
+    missed)."""
+    want = [m.data for _, m in rosbags_contents(TALKER / 'talker.mcap', '/topic')]
+    with graph_node('existing_listener') as (node, executor):
+        got = []
+        node.create_subscription(String, '/topic', lambda m: got.append(m.data), RELIABLE)
+        for play in range(3):
+            got.clear()
+            proc = replay(TALKER, '--rate', '4', '--topics', '/topic', '--quiet')
+            spin_until(executor, lambda: proc.poll() is not None, 60)
+            spin_until(executor, lambda: len(got) >= len(want), 5)
+            _, err = proc.communicate(timeout=30)
+            assert proc.returncode == 0, err
+            assert got == want, f'play {play}: {len(got)} of {len(want)} messages; {err}'

@@ -44,9 +44,18 @@ NEWEST_STATE_PARAM = Param(
     'laws take the time between the states they see from their stamps. The launcher sets it in '
     'real time; false (lockstep, replays): every state is answered')
 
+#: s a node's first states wait for its recorders at most, then are answered all the same:
+#: discovery finds a participant within one announcement period (3 s), matching follows
+RECORDER_WAIT = 5.0
+RECORDERS_PARAM = Param(
+    'recorders', '', "comma-separated node names that must subscribe to this node's answer "
+    'topic, matched by its writer, before it answers a first state; the states that come '
+    f'meanwhile wait, at most {RECORDER_WAIT:g} s (the launcher names its recorder)')
+
 SUSPENSION_PARAMS = (
     VEHICLE_PARAM,
     NEWEST_STATE_PARAM,
+    RECORDERS_PARAM,
     Param('law', 'lqr', 'control law', choices=SUSPENSION_LAWS),
     FORCE_LIMIT_PARAM,
     Param('hold_time', 0.2, 'command zero force before this simulation time (the thesis held u = 0 '
@@ -162,7 +171,7 @@ class ControllerSpec:
 
 
 YAW_PARAMS = (*dyc.yaw_params(VEHICLE_PARAM, TORQUE_LIMIT_PARAM, BETA_MAX_PARAM,
-                              REFERENCE_PARAMS), NEWEST_STATE_PARAM)
+                              REFERENCE_PARAMS), NEWEST_STATE_PARAM, RECORDERS_PARAM)
 
 CONTROLLERS = {
     **{law: ControllerSpec(node=SUSPENSION_NODE, topic=SUSPENSION_TOPIC, schema=SUSPENSION_PARAMS,
@@ -187,6 +196,7 @@ class ObserverSpec:
 
 
 FDD_PARAMS_NODE = (VEHICLE_PARAM, TORQUE_LIMIT_PARAM, *fdd.FDD_PARAMS, NEWEST_STATE_PARAM,
+                   RECORDERS_PARAM,
                    Param('command_wait', True, 'lockstep: answer state k only with the torque '
                          'command of state k-1, however late it comes (runs repeat bit for bit); '
                          'false (real time): go on with the nearest command once a later one has '

@@ -103,7 +103,8 @@ PLANT_PARAMS = (
     Param('state_subscribers', '', 'comma-separated node names that must subscribe to vehicle/state '
           'before the start'),
     Param('recorders', '', 'comma-separated node names that must subscribe to every topic this '
-          'node publishes before the start'),
+          'node publishes or waits for, matched by its writers, before the start (the launcher '
+          'names its recorder)'),
     Param('startup_timeout', 30.0, 'give up when the graph is not complete after this long', 's',
           0.0, 3600.0, lo_open=True),
     Param('lockstep_timeout', 10.0, 'end the run when a required command is this late', 's', 0.0,

@@ -6,8 +6,10 @@ from sensor_msgs.msg import JointState
 
 from .. import msgs_util as mu
 from ..config import load_vehicle
+from ..core.params import comma_list
 from ..core.timing import SimTimeSchedule
 from .ros_params import declare_and_validate
+from .matching import AnswerHold
 from .runtime import Answers, LeanNode, decoded
 
 COMMAND_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -35,6 +37,7 @@ class ControllerNode(LeanNode):
         self.law = build(values, load_vehicle(values['vehicle']))
         self.pub = self.create_publisher(JointState, topic, COMMAND_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.hold = AnswerHold(self, self.pub, comma_list(values['recorders']), self.on_state)
         # Not at t = 0: a status published with the first command can race the recorder's
         # matching with this new publisher (nothing is clipped by then anyway).
         self.diag_schedule = SimTimeSchedule(values['diagnostics_rate'], skip_zero=True)
@@ -46,6 +49,8 @@ class ControllerNode(LeanNode):
                                f"{values[limit]:g}")
 
     def on_state(self, msg):
+        if self.hold.keeps(msg):
+            return
         snap = decoded(self, mu.decode_state, msg, 'vehicle/state')
         # a re-sent state gets the last commands again: a law may keep history, which must see
         # each state once

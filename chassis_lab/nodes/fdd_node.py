@@ -14,9 +14,10 @@ from .. import msgs_util as mu
 from ..config import load_vehicle
 from ..core.controllers import FAULTS_TOPIC, FDD_NODE, FDD_PARAMS_NODE, TORQUE_TOPIC
 from ..core.fdd import build_fdd, wheel_statuses
-from ..core.params import ParameterError
+from ..core.params import ParameterError, comma_list
 from ..core.timing import SimTimeSchedule
 from .controller_node import state_qos
+from .matching import AnswerHold
 from .ros_params import declare_and_validate
 from .runtime import Answers, LeanNode, NodeEntry, decoded, run_nodes
 
@@ -34,6 +35,7 @@ class FddNode(LeanNode):
         self.observer = build_fdd(values, load_vehicle(values['vehicle']))
         self.pub = self.create_publisher(JointState, FAULTS_TOPIC, QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.hold = AnswerHold(self, self.pub, comma_list(values['recorders']), self.on_state)
         self.diag_schedule = SimTimeSchedule(values['diagnostics_rate'], skip_zero=True)
         self.states, self.commands = deque(), {}
         self.previous = None            # stamp of the last state answered
@@ -49,6 +51,8 @@ class FddNode(LeanNode):
                                f"{values['fdd.persistence']:g} s")
 
     def on_state(self, msg):
+        if self.hold.keeps(msg):
+            return
         snap = decoded(self, mu.decode_state, msg, 'vehicle/state')
         if snap is None or self.answers.resent(snap.stamp_ns, self.states):
             return

@@ -21,6 +21,7 @@ from ..core.plant import DivergenceError
 from ..core.lockstep import LockstepGate
 from ..core.scenario import PLANT_NODE, PLANT_PARAMS, build_plant, required_commands, substeps
 from ..core.timing import AnswerTimes, SimTimeSchedule, period_stats
+from .matching import MatchLog, ReaderGate
 from .ros_params import declare_and_validate
 from .runtime import LeanNode, NodeEntry, run_nodes
 
@@ -66,6 +67,8 @@ class PlantNode(LeanNode):
         description_pub.publish(mu.description_msg(v, vehicle))
         self.own_pubs = [self.clock_pub, self.state_pub, *self.display_pubs.values(), self.diag_pub,
                          description_pub]
+        # the latched description reaches a late reader anyway
+        self.sends = MatchLog(self.own_pubs[:-1])
         for topic in self.topics:
             self.create_subscription(JointState, topic, lambda m, t=topic: self.on_command(t, m),
                                      COMMAND_QOS, raw=True)
@@ -74,6 +77,7 @@ class PlantNode(LeanNode):
                                      COMMAND_QOS, raw=True)
 
         self.gate = LockstepGate(self.topics + self.answers)
+        self.readers = ReaderGate(self, self.promised_readers())
         self.held = {t: (None, None) for t in self.topics}   # realtime: latest command per topic
         self.display_schedule = SimTimeSchedule(v['display_rate'])
         self.diag_schedule = SimTimeSchedule(v['diagnostics_rate'])
@@ -86,12 +90,23 @@ class PlantNode(LeanNode):
 
     # --- start-up ---------------------------------------------------------------------------
 
+    def promised_readers(self):
+        """{publisher: the nodes it must reach before the start}: the ``state_subscribers`` on
+        vehicle/state, each of the ``recorders`` on every topic of this node's."""
+        recorders = tuple(comma_list(self.values['recorders']))
+        promised = {pub: recorders for pub in self.own_pubs if recorders}
+        listeners = tuple(comma_list(self.values['state_subscribers']))
+        if listeners:
+            promised[self.state_pub] = recorders + listeners
+        return promised
+
     def try_start(self):
         """Start once the graph is complete (:meth:`incomplete` says what is missing)."""
         missing = self.incomplete()
         if not missing:
             self.startup_timer.cancel()
             self.run_started = time.monotonic()
+            self.sends.look()
             self.publish_step()
             if self.realtime and self.topics:
                 # Seeing a controller's publisher does not mean its first commands reach us
@@ -124,7 +139,7 @@ class PlantNode(LeanNode):
             self.fail(f'no command on {", ".join(silent)} within '
                       f'{self.values["startup_timeout"]} s of the start')
         else:
-            self.state_pub.publish(self.state_msg)
+            self.sends.publish(self.state_pub, self.state_msg)
             self.counts['resent'] += 1
 
     def start_realtime(self):
@@ -134,22 +149,20 @@ class PlantNode(LeanNode):
 
     def incomplete(self):
         """What the start still waits for: a publisher on every required command topic, enough
-        vehicle/state subscribers, the named nodes among them, and each named recorder on every
-        topic this node publishes or waits for (so that it misses no first message, also of a
-        controller started with this node in one process)."""
-        v, out = self.values, []
-        out += [f'no publisher on {t}' for t in self.topics + self.answers
-                if self.count_publishers(t) == 0]
-        count = self.count_subscribers('vehicle/state')
+        vehicle/state readers matched, and this node's publishers matched with every reader the
+        graph shows, the named ones among them (:meth:`promised_readers`: so that none misses
+        a first message); and each named recorder subscribed to the topics this node waits
+        for (their publishers see to their own matching)."""
+        v = self.values
+        out = [f'no publisher on {t}' for t in self.topics + self.answers
+               if self.count_publishers(t) == 0]
+        count = self.state_pub.get_subscription_count()
         if count < v['min_state_subscribers']:
-            out.append(f'{count} of {v["min_state_subscribers"]} vehicle/state subscribers')
-        listeners = {}
-        for topic in [p.topic_name for p in self.own_pubs] + self.topics + self.answers:
-            listeners[topic] = {i.node_name for i in self.get_subscriptions_info_by_topic(topic)}
-        out += [f'{n} does not subscribe to vehicle/state' for n in comma_list(v['state_subscribers'])
-                if n not in listeners[self.state_pub.topic_name]]
+            out.append(f'{count} of {v["min_state_subscribers"]} vehicle/state readers matched')
+        out += self.readers.missing()
         for recorder in comma_list(v['recorders']):
-            unheard = [t for t, nodes in listeners.items() if recorder not in nodes]
+            unheard = [t for t in self.topics + self.answers if not any(
+                i.node_name == recorder for i in self.get_subscriptions_info_by_topic(t))]
             if unheard:
                 out.append(f'{recorder} does not subscribe to {", ".join(unheard)}')
         return out
@@ -161,9 +174,9 @@ class PlantNode(LeanNode):
         self.publish_waiting_display()
         snap = self.plant.snapshot()
         # every step's messages go as CDR bytes (msgs_util): no conversion of Python messages
-        self.clock_pub.publish(mu.clock_msg(snap.stamp_ns, cdr=True))
+        self.sends.publish(self.clock_pub, mu.clock_msg(snap.stamp_ns, cdr=True))
         self.state_msg = self.codec.encode(snap, cdr=True)
-        self.state_pub.publish(self.state_msg)
+        self.sends.publish(self.state_pub, self.state_msg)
         self.published_at = time.monotonic()
         if self.realtime and self.plant.k:     # not the first state: a start-up handshake's
             self.answer_times.sent(snap.stamp_ns, self.published_at)
@@ -184,7 +197,7 @@ class PlantNode(LeanNode):
 
     def publish_display(self, snap):
         for topic, msg in mu.display_messages(self.plant, snap, cdr=True).items():
-            self.display_pubs[topic].publish(msg)
+            self.sends.publish(self.display_pubs[topic], msg)
 
     def publish_waiting_display(self):
         if self.display_waiting is not None:
@@ -192,6 +205,7 @@ class PlantNode(LeanNode):
             self.publish_display(snap)
 
     def publish_diagnostics(self, stamp_ns, level, message, extra=()):
+        self.sends.look()      # at this rate, not per step: a look asks each writer
         values = dict(self.counts, **self.plant.counters(), faults=self.values['faults'] or 'none',
                       step=self.plant.k, steps=self.plant.steps, mode=self.values['mode'])
         values.update(extra)
@@ -207,7 +221,8 @@ class PlantNode(LeanNode):
             for severity, text in self.plant.conditions():
                 message = f'{message}; {text}'
                 level = mu.LEVEL_WARN if severity == 'warn' else level
-        self.diag_pub.publish(mu.diagnostics_msg(stamp_ns, 'plant_node', level, message, values))
+        self.sends.publish(self.diag_pub,
+                           mu.diagnostics_msg(stamp_ns, 'plant_node', level, message, values))
 
     # --- commands ---------------------------------------------------------------------------
 
@@ -282,7 +297,7 @@ class PlantNode(LeanNode):
             self.fail(f'no answer for t = {self.gate.stamp_ns * 1e-9:.6f} s within '
                       f'{self.values["lockstep_timeout"]} s on {"; ".join(culprits)}')
         elif waited > self.values['lockstep_resend'] * (self.resends + 1):
-            self.state_pub.publish(self.state_msg)
+            self.sends.publish(self.state_pub, self.state_msg)
             self.resends += 1
             self.counts['resent'] += 1
 
@@ -313,7 +328,8 @@ class PlantNode(LeanNode):
                    wall_s=wall, sim_s=self.plant.k * self.plant.dt_ns * 1e-9,
                    cpu_s=time.process_time(), mode=self.values['mode'],
                    ack_wait_s=getattr(self, 'ack_wait_s', None),
-                   passive_since={t: ns * 1e-9 for t, ns in self.passive_since.items()})
+                   passive_since={t: ns * 1e-9 for t, ns in self.passive_since.items()},
+                   readers=self.sends.summary())
         out.update(timing)
         return out
 

@@ -37,6 +37,8 @@ class YawNode(ControllerNode):
     def on_state(self, msg):
         if not self.uses_faults:
             return super().on_state(msg)
+        if self.hold.keeps(msg):
+            return
         snap = decoded(self, mu.decode_state, msg, 'vehicle/state')
         if snap is None or self.answers.resent(snap.stamp_ns, self.waiting):
             return

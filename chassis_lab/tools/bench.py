@@ -287,10 +287,12 @@ def round_trip_rate(domain_id=None, rate=None, rt_priority=0, trips=ROUND_TRIPS)
         arrivals.append(time.perf_counter())
         if rate is None and len(arrivals) < trips:
             send(msg)
-    node.create_subscription(JointState, 'bench/pong', on_pong, qos)
+    pongs = node.create_subscription(JointState, 'bench/pong', on_pong, qos)
     try:
         deadline = time.monotonic() + 30
-        while (pub.get_subscription_count() == 0 or node.count_publishers('bench/pong') == 0) \
+        # matched both ways as each side sees it (the echo's writer matching us is its own:
+        # the half second is for that)
+        while (pub.get_subscription_count() == 0 or pongs.get_publisher_count() == 0) \
                 and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         time.sleep(0.5)

@@ -190,14 +190,17 @@ def build_parser():
                      metavar='HZ',
                      help='publish clock with the recording\'s log time, at most HZ times a '
                      'second of log time (default 100); the recorded clock is then not replayed')
-    rep.add_argument('--delay', type=checks.non_negative, default=1.0, metavar='S',
-                     help='wait this long for subscribers to connect before playing (default 1)')
+    rep.add_argument('--delay', type=checks.non_negative, default=4.0, metavar='S',
+                     help='give discovery this long to find the subscribers there are already '
+                     '(default 4: one discovery announcement period and a margin); playing '
+                     'starts once each of them is matched')
     rep.add_argument('--wait-for', default='', metavar='A,B,...',
-                     help='instead of --delay, start once these topics have a subscriber (each '
-                     'must be among the topics replayed)')
+                     help='instead of --delay, start once these topics have a subscriber matched '
+                     '(each must be among the topics replayed)')
     rep.add_argument('--wait-timeout', type=checks.positive, default=30.0, metavar='S',
                      help='with --wait-for: give up (exit 1, nothing replayed) after this many '
-                     'seconds without a subscriber (default 30)')
+                     'seconds without a subscriber; for a subscriber found but not matched, '
+                     'play after this long with a warning (default 30)')
     rep.add_argument('--quiet', action='store_true', help='no progress output')
 
     ana = sub.add_parser('analyze', formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -1,10 +1,12 @@
 """chassis-lab run: the scenario through the real node graph, one process per node (or the
 groups asked for, each in one process), recorded.
 
-Start order: recorder (it must hear everything), controllers, plant; the plant waits until every
-controller publishes, the controllers and the observer subscribe to vehicle/state and the
-recorder to every plant topic. After the run the recorder is given time to take the last states,
-then every node is stopped with SIGINT and the recording is read back for the report.
+Start order: recorder, controllers, plant. The plant starts once every controller publishes and
+its own writers have matched the controllers, the observer and the recorder (matched, not only
+seen: a sample sent before the match is lost to that reader); each controller holds its first
+answer until its writers have matched the recorder. After the run the recorder is given time
+to take the last states, then every node is stopped with SIGINT and the recording is read back
+for the report.
 """
 from datetime import datetime
 import json
@@ -49,7 +51,7 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
     with its plots; ``info['recording']`` says where and what the recorder dropped.
     Every process started is stopped before this returns, also on errors and Ctrl-C.
     """
-    controllers, specs, groups = graph_processes(scenario, controllers, compose)
+    controllers, _, groups = graph_processes(scenario, controllers, compose)
     scenario.laws(controllers)   # refuse bad weights before anything starts
     scenario.observers(controllers)
     plant_group = next(g for g in groups if PLANT_NODE in g)
@@ -100,13 +102,6 @@ def run_graph(scenario, controllers=None, mode=None, domain_id=None, out_dir=Non
         for group in groups:
             if group is not plant_group:
                 procs.start('+'.join(group), params_files, nodes=group)
-        for spec in specs if record else ():
-            # a node that only answers states: the recorder must hear its first answer (the
-            # plant itself waits for that of the nodes in its process)
-            if spec.node not in plant_group:
-                _spin_until(executor, procs,
-                            lambda t=spec.topic: observer.subscribes(RECORDER_NODE, '/' + t),
-                            f'the recorder to subscribe to {spec.topic}')
         plant = procs.start(PLANT_NODE, params_files, nodes=plant_group,
                             rt_priority=rt_priority or None)
         steps = round(scenario.plant['duration'] / scenario.plant['dt'])
@@ -279,7 +274,8 @@ def graph_parameters(scenario, controllers, mode=None, recording=None, stats_fil
         plant_values['stats_file'] = str(Path(stats_file).resolve())
     sections = {PLANT_NODE: plant_values, **sections}
     if recording is not None:
-        plant_values['recorders'] = RECORDER_NODE
+        for values in sections.values():    # each node's first messages wait for the recorder
+            values['recorders'] = RECORDER_NODE
         # Lockstep: log times on the simulation clock the plant publishes.
         sections[RECORDER_NODE] = dict(scenario.recorder_values(),
                                        output=str(Path(recording).resolve()),

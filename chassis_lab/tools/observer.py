@@ -45,10 +45,6 @@ class StateObserver(LeanNode):
         counts = self.recorder_counts
         return counts.get(f'{topic} received', 0) + counts.get(f'{topic} lost', 0)
 
-    def subscribes(self, node_name, topic):
-        """True once ``node_name`` has a subscription on ``topic`` in the graph."""
-        return any(i.node_name == node_name for i in self.get_subscriptions_info_by_topic(topic))
-
     def ordered(self):
         """The snapshots in time order, each stamp once (a re-sent state is kept once)."""
         self.take_states()

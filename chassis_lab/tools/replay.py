@@ -2,7 +2,8 @@
 
 Messages go out serialized, exactly as recorded, in log-time order and at their recorded spacing
 divided by ``rate``. Publishers offer the QoS the recorded publishers offered where they agree.
-Topics whose type is not installed here are skipped with one warning each.
+Topics whose type is not installed here are skipped with one warning each. The first message
+goes once every subscriber found (in ``delay``, or those of ``wait_for``) is matched.
 """
 from dataclasses import dataclass, field
 import sys
@@ -11,6 +12,7 @@ import time
 from .. import msgs_util as mu
 from ..bag.qos import offer_for
 from ..bag.topics import TopicFilter, absolute_topic
+from ..nodes.matching import ReaderGate
 
 CLOCK_TOPIC = '/clock'
 
@@ -24,9 +26,12 @@ class ReplayOptions:
     remap: dict = field(default_factory=dict)      #: recorded name → published name
     start_offset: float = 0.0                      #: s of log time skipped at the start
     clock: float = 0.0                             #: publish clock at this rate (Hz); 0: no
-    delay: float = 1.0                             #: s between creating publishers and playing
+    #: s given to discovering the subscribers there are already, before playing (without
+    #: ``wait_for``): Fast DDS finds an existing participant at once or, when that first
+    #: exchange is missed (often, here), at its next announcement, one period (3 s) later
+    delay: float = 4.0
     wait_for: list = field(default_factory=list)   #: topics that must have a subscriber first
-    wait_timeout: float = 30.0                     #: s to wait for them before giving up
+    wait_timeout: float = 30.0                     #: s to wait for them, or for matches
     progress: bool = True
 
 
@@ -119,6 +124,7 @@ def play(recording, options, context=None):
             if clock_pub is not None:
                 by_output[CLOCK_TOPIC] = clock_pub
             _wait_for_subscribers(by_output, options)
+            _wait_for_matches(node, [*pubs.values(), *filter(None, [clock_pub])], options)
             while True:
                 _play_once(messages, pubs, clock_pub, options, sent)
                 if not options.loop:
@@ -133,8 +139,9 @@ def play(recording, options, context=None):
 
 
 def _wait_for_subscribers(by_output, options):
-    """Give subscribers ``delay`` s to connect, or wait until every ``wait_for`` topic (a key of
-    ``by_output``, published name → publisher) has one (ReplayError after ``wait_timeout`` s)."""
+    """Give discovery ``delay`` s to find the subscribers there are, or wait until every
+    ``wait_for`` topic (a key of ``by_output``, published name → publisher) has one matched
+    (ReplayError after ``wait_timeout`` s)."""
     waits = {t: by_output[t] for t in map(absolute_topic, options.wait_for)}
     deadline = time.monotonic() + (options.wait_timeout if waits else options.delay)
     while time.monotonic() < deadline:
@@ -145,6 +152,19 @@ def _wait_for_subscribers(by_output, options):
     if lonely:
         raise ReplayError(f'no subscriber on {", ".join(lonely)} within '
                           f'{options.wait_timeout:g} s (--wait-timeout); nothing replayed')
+
+
+def _wait_for_matches(node, publishers, options):
+    """Wait until each of ``publishers`` has matched every reader the graph shows on its topic
+    (a reader in the graph but not yet matched would lose the first messages); after
+    ``wait_timeout`` s say which are not and play all the same."""
+    gate = ReaderGate(node, {pub: () for pub in publishers})
+    deadline = time.monotonic() + options.wait_timeout
+    while (missing := gate.missing()) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    if missing:
+        print(f'warning: playing although, after {options.wait_timeout:g} s: '
+              + '; '.join(missing), file=sys.stderr)
 
 
 def _play_once(messages, pubs, clock_pub, options, sent):
