@@ -61,8 +61,9 @@ def test_readers_it_cannot_serve_are_not_waited_for_but_named_ones_are_reported(
         best_effort = probe.create_publisher(JointState, TOPIC, BEST_EFFORT)
         volatile = probe.create_publisher(JointState, TOPIC, RELIABLE)
         other_type = other.create_publisher(String, TOPIC, RELIABLE)   # one type a participant
-        assert spin_until(ex, lambda: len(probe.get_subscriptions_info_by_topic(TOPIC)) == 2
-                          and volatile.get_subscription_count() == 1, 20)
+        # the graph can list a subscription before it knows its node's name: wait for both
+        assert spin_until(ex, lambda: [s.node_name for s in probe.get_subscriptions_info_by_topic(
+            TOPIC)] == ['gate_reader'] * 2 and volatile.get_subscription_count() == 1, 20)
         assert reach(probe, volatile, ['gate_reader']) == Reach(TOPIC, (), (), 1, 1)
         assert reach(probe, best_effort, ['gate_reader']) == Reach(
             TOPIC, ('gate_reader',), ('gate_reader',), 0, 0)
