@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from chassis_lab.config import Scenario
-from chassis_lab.core.metrics import EVENT_SETTLE, ride_metrics
+from chassis_lab.core.metrics import EVENT_SETTLE, lateral_transfer_front, ride_metrics
 from chassis_lab.core.simulate import trajectory
 from chassis_lab.tools.offline import run_offline
 from conftest import SCENARIOS
@@ -106,3 +106,18 @@ def test_every_scenario_file_runs_offline_and_has_its_models_metrics():
         assert ('beta_peak' in m) == (model != 'ride'), path.name
         assert ('heave_acc_rms' in m) == (model != 'handling'), path.name
         assert all(np.isfinite(v) for v in m.values()), path.name
+
+
+def test_lateral_transfer_front_is_the_front_axles_share_while_turning():
+    """Σ|ΔF_z,front| / Σ(|ΔF_z,front| + |ΔF_z,rear|) over the samples with |a_y| ≥ half its
+    peak; loads that do not move (the handling car) give none."""
+    lateral = np.array([0.0, -1000.0, 4000.0, -3000.0, 2000.0])
+    fz = np.array([[4000.0, 4000.0, 3500.0, 3500.0],
+                   [9000.0, 0.0, 9000.0, 0.0],          # |a_y| below half the peak: left out
+                   [4600.0, 3400.0, 3800.0, 3200.0],    # front 1200, rear 600
+                   [3500.0, 4500.0, 3300.0, 3700.0],    # front 1000, rear 400
+                   [4100.0, 3900.0, 3500.0, 3500.0]])   # front 200, rear 0
+    share = lateral_transfer_front(fz, lateral)
+    assert share == pytest.approx(2400.0 / 3400.0, rel=1e-12)
+    assert lateral_transfer_front(np.tile(fz[0], (5, 1)), lateral) is None
+    assert lateral_transfer_front(fz, np.zeros(5)) is None

@@ -92,6 +92,10 @@ HANDLING_METRICS = {
     'beta_over_limit_time': ('s', "time with |β| beyond the road's limit beta_max"),
     'yaw_rate_peak': ('rad/s', 'peak |yaw rate|'),
     'lateral_acc_peak': ('m/s²', 'peak |lateral acceleration| (tyre forces / mass)'),
+    'lateral_transfer_front': ('-', "handling balance: the front axle's share of the lateral load "
+                               'transfer, Σ|ΔF_z,front| / Σ(|ΔF_z,front| + |ΔF_z,rear|), ΔF_z = '
+                               'left − right, over the samples with |a_y| ≥ half its peak (cars '
+                               'whose loads move: full)'),
     'speed_loss': ('m/s', 'forward speed at the start minus at the end'),
     'path_deviation_max': ('m', 'peak |lateral deviation from the driver\'s path| (path drivers)'),
     'path_deviation_rms': ('m', 'RMS lateral deviation from the path (path drivers)'),
@@ -200,6 +204,23 @@ def ride_metrics(model, traj):
     return {k: out[k] for k in metric_names() if k in out}
 
 
+def lateral_transfer_front(tyre_load, lateral):
+    """The front axle's share of the lateral load transfer (``HANDLING_METRICS``) of loads
+    ``tyre_load`` (N, 4) under lateral forces ``lateral`` (N), or None where no load moves.
+
+    More of the transfer at the front makes a car understeer (a tyre's grip grows less than its
+    load), so a suspension that moves the share changes the handling balance.
+    """
+    fz = np.asarray(tyre_load, dtype=float)
+    lateral = np.abs(np.asarray(lateral, dtype=float))
+    if fz.size == 0 or not np.max(lateral, initial=0.0) > 0.0:
+        return None
+    turning = lateral >= 0.5 * np.max(lateral)
+    front = np.abs(fz[turning, 0] - fz[turning, 1]).sum()
+    rear = np.abs(fz[turning, 2] - fz[turning, 3]).sum()
+    return float(front / (front + rear)) if front + rear > 0.0 else None
+
+
 def handling_metrics(params, slip, traj, beta_max, path=None, course=None, width=None):
     """The handling metrics of a trajectory (see :data:`HANDLING_METRICS`): ``params`` and
     ``slip`` the handling model's, ``path`` and ``course`` the driver's (None: no path, no
@@ -223,6 +244,9 @@ def handling_metrics(params, slip, traj, beta_max, path=None, course=None, width
         'wheel_speed_max': float(np.max(h[:, hm.OMEGA])),
         'spun_out': float(np.any(np.abs(beta) > 0.5 * np.pi)),
     }
+    share = lateral_transfer_front(traj.tyre_load, lateral)
+    if share is not None:
+        out['lateral_transfer_front'] = share
     if path is not None:
         deviation = drivers.lateral_deviation(path, h[:, hm.POS_X], h[:, hm.POS_Y])
         out['path_deviation_max'] = float(np.max(np.abs(deviation)))
