@@ -29,7 +29,7 @@ def test_fault_schedule_parses_every_kind():
 @pytest.mark.parametrize('text, words', [
     ('torque_rr:outage', ['not of that form']),
     ('torque_xx:outage@1', ['names no actuator']),
-    ('brake_rr:outage@1', ['names no actuator']),
+    ('wheel_rr:outage@1', ['names no actuator']),
     ('torque_rr:melt@1', ['no known kind']),
     ('torque_rr:degradation@1', ['needs a factor']),
     ('torque_rr:degradation:1.2@1', ['[0, 1)']),
@@ -84,8 +84,10 @@ def test_thesis_wheel_three_is_rear_right_in_the_scenarios():
     assert THESIS_WHEEL_ORDER[3 - 1] == 'rr'
     for name in ('dry_lane_change_30ms', 'snow_lane_change_20ms', 'mu_split_40ms'):
         outage = parse_faults(Scenario(SCENARIOS / f'{name}_outage.yaml').plant['faults'])
+        # the thesis' actuator is the wheel's brake too: where the driver brakes, that goes with it
+        kinds = ('torque', 'brake') if name == 'mu_split_40ms' else ('torque',)
         assert [(f.actuator, f.kind, f.start_ns) for f in outage] == [
-            (f'torque_{THESIS_WHEEL_ORDER[2]}', 'outage', 1_500_000_000)]
+            (f'{kind}_{THESIS_WHEEL_ORDER[2]}', 'outage', 1_500_000_000) for kind in kinds]
         assert Scenario(SCENARIOS / f'{name}.yaml').plant['faults'] == ''
 
 

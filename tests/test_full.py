@@ -6,8 +6,9 @@ import pytest
 from chassis_lab.config import Scenario, load_vehicle
 from chassis_lab.core import handling as hm
 from chassis_lab.core import simulate
-from chassis_lab.core.scenario import build_plant
+from chassis_lab.core.scenario import build_plant, slip_options
 from conftest import SCENARIOS
+from test_handling import mf
 
 BUMP = SCENARIOS / 'bump_80kmh.yaml'
 LIMOUSINE = load_vehicle('limousine')
@@ -138,3 +139,26 @@ def test_full_car_body_accelerations_include_the_load_transfer_moments():
     metrics = run_metrics(scenario.plant, v, simulate.run(plant))
     acc = plant.model.body_accelerations(traj.x, traj.u, traj.road, moment)
     assert metrics['roll_acc_rms'] == pytest.approx(np.sqrt(np.mean(acc[:, 1] ** 2)), rel=1e-12)
+
+
+def test_the_full_cars_default_tyre_keeps_a_locked_wheel_within_its_peak():
+    """A locked wheel sliding at 9°: on the full car's default tyre (the friction ellipse) its
+    resultant force stays within the larger of the tyre's two pure-slip peaks (spec §1, typed in
+    independently); the thesis' pure slip, the handling car's default, keeps the whole cornering
+    force beside the whole braking force (about 1.2 F_z), above both peaks."""
+    auto = ['handling.combined_slip=auto']
+    full = slip_options(Scenario(SCENARIOS / 'full_iso3888_rough_80kmh.yaml', auto).plant)
+    handling = slip_options(Scenario(SCENARIOS / 'j_turn_25ms.yaml', auto).plant)
+    assert (full.combined, handling.combined) == ('ellipse', 'pure')
+    p = hm.THESIS_HANDLING
+    fz = hm.static_loads(p)
+    x = np.zeros(hm.N_STATE)
+    x[hm.VX], x[hm.VY] = 20.0, -20.0 * np.tan(np.radians(9.0))      # ω = 0: locked
+    peak = np.array([max(np.abs(mf('x', np.linspace(0, 100, 2001), f / 1000)).max(),
+                         np.abs(mf('y', np.linspace(0, 30, 3001), f / 1000)).max()) for f in fz])
+    locked = hm.tyre_state(x, 0.0, fz, 1.0, p, full)
+    np.testing.assert_array_equal(locked.kappa, -1.0)
+    np.testing.assert_allclose(locked.alpha, np.radians(9.0), rtol=1e-12)
+    assert np.all(np.hypot(locked.fx, locked.fy) <= peak * (1 + 1e-9))
+    thesis = hm.tyre_state(x, 0.0, fz, 1.0, p, handling)
+    assert np.all(np.hypot(thesis.fx, thesis.fy) > 1.15 * fz)

@@ -84,15 +84,16 @@ def mirror(x):
 
 
 def simulate(x, seconds, dt, steer, torque, fz, mu, p=P, opts=hd.THESIS_SLIP, record=None):
-    """RK4 with the model's safe sub-steps and the wheel-lock projection; ``steer`` may be a
+    """RK4 with the model's safe sub-steps, held and locked wheels; ``steer`` may be a
     function of time. ``record(t, x)`` is called after every step."""
     torque = np.asarray(torque, dtype=float)
     lock = lambda a, b: hd.lock_wheels(a, b, torque)  # noqa: E731
+    hold = lambda a, dx: hd.held_wheels(a, dx, torque)  # noqa: E731
     for k in range(int(round(seconds / dt))):
         d = steer(k * dt) if callable(steer) else steer
         args = (d, torque, fz, mu, p, opts)
         x = integrate(hd.derivatives, x, dt, hd.safe_substeps(x, dt, *args), *args,
-                      after_substep=lock)
+                      after_substep=lock, held=hold)
         if record is not None:
             record((k + 1) * dt, x)
     return x
@@ -462,3 +463,72 @@ def test_locked_wheels_cannot_steer_with_combined_slip_but_can_in_pure_slip():
     assert pure[YAW] > 0.2                   # the thesis' pure slip: steers while sliding
     assert abs(ellipse[YAW]) < 0.05          # a sliding tyre's force opposes the slide
     assert ellipse[VX] == pytest.approx(pure[VX], rel=0.05)   # both brake alike
+
+
+# --- either direction of travel: tyres only take energy out -----------------------------------
+
+def random_states(n, seed):
+    """``n`` states of every kind of motion, a spun car sliding backwards included: speeds and
+    wheel spins of either sign, crawling to fast, any yaw rate and steering angle."""
+    rng = np.random.default_rng(seed)
+    x = np.zeros((n, hd.N_STATE))
+    scale = rng.choice([0.3, 3.0, 30.0], size=(n, 1))
+    x[:, [VX, VY]] = rng.uniform(-1.0, 1.0, (n, 2)) * scale
+    x[:, YAW_RATE] = rng.uniform(-2.0, 2.0, n)
+    x[:, OMEGA] = rng.uniform(-1.2, 1.2, (n, 4)) * scale / P.R_w
+    return x, rng.uniform(-0.3, 0.3, n)
+
+
+def kinetic_power(x, steer, fz, mu, p, opts):
+    """d/dt of the car's and the wheels' kinetic energy with no wheel torque, W: the power the
+    tyres put into the motion (computed from the equations of motion, not from the slips)."""
+    dx = hd.derivatives(x, steer, ZERO, fz, mu, p, opts)
+    return (p.m * (x[VX] * dx[VX] + x[VY] * dx[VY]) + p.I_z * x[YAW_RATE] * dx[YAW_RATE]
+            + p.I_w * x[OMEGA] @ dx[OMEGA])
+
+
+@pytest.mark.parametrize('combined', ['pure', 'ellipse'])
+def test_tyres_never_give_energy_to_the_car_in_either_direction(combined):
+    """With each wheel's own velocity (corner kinematics) the tyres' power on car and wheels
+    is the kinetic energy's rate: ≤ 0 in every state, backwards and spinning included (before,
+    a wheel turning backwards was read as locked: +0.9 kW after a spin, wheels running away)."""
+    opts = SlipOptions(kinematics='corner', combined=combined)
+    x, steer = random_states(1000, seed=1)
+    for state, d in zip(x, steer):
+        power = kinetic_power(state, d, FZ, MU, P, opts)
+        slips = hd.slip_power(state, d, FZ, MU, P, opts)
+        assert power <= 1e-9 * (1.0 + abs(slips).sum()), (state, d)
+        assert power == pytest.approx(slips.sum(), rel=1e-9, abs=1e-6)
+        assert np.all(slips <= 1e-9)
+
+
+@pytest.mark.parametrize('combined', ['pure', 'ellipse'])
+def test_thesis_slips_dissipate_in_their_own_slip_velocities(combined):
+    """The thesis' kinematics take every slip ratio from the CG speed, so its true power is not
+    the slips' (the model's own approximation); in its own slip velocities it is ≤ 0."""
+    opts = SlipOptions(combined=combined)
+    x, steer = random_states(1000, seed=2)
+    for state, d in zip(x, steer):
+        assert np.all(hd.slip_power(state, d, FZ, MU, P, opts) <= 1e-9), (state, d)
+
+
+def test_a_wheel_rolling_backwards_stays_rolling():
+    """A car sliding backwards on free wheels: no slip, no force, the wheels keep turning with
+    the road (they do not run away backwards)."""
+    x = np.zeros(hd.N_STATE)
+    x[VX], x[OMEGA] = -10.0, -10.0 / P.R_w
+    dx = hd.derivatives(x, 0.0, ZERO, FZ, MU, P)
+    np.testing.assert_allclose(dx[OMEGA], 0.0, atol=1e-9)
+    np.testing.assert_allclose(dx[[VX, VY, YAW_RATE]], 0.0, atol=1e-9)
+    # a torque against the backward turning brakes the car, wheels and body together
+    x = simulate(x, 0.5, 0.005, 0.0, np.full(4, 150.0), FZ, MU)
+    decel = 4 * 150.0 / P.R_w / (P.m + 4 * P.I_w / P.R_w ** 2)
+    assert x[VX] == pytest.approx(-10.0 + 0.5 * decel, rel=1e-3)
+    np.testing.assert_allclose(x[OMEGA] * P.R_w, x[VX], rtol=1e-2)   # a braking slip of 0.5 %
+
+
+def test_friction_brake_opposes_the_turning():
+    np.testing.assert_array_equal(hd.friction_brake([10.0, 0.0, -0.1, -5.0], 300.0),
+                                  [-300.0, -300.0, 300.0, 300.0])
+    np.testing.assert_array_equal(hd.friction_brake([1.0, -1.0, 1.0, -1.0], [0, 10, 20, 30]),
+                                  [0.0, 10.0, -20.0, 30.0])

@@ -105,7 +105,8 @@ def test_cases_cover_the_regimes():
 
 def test_reference_is_rk4_with_safe_substeps_and_wheel_lock():
     """NumpyHandling is the handling model as the plant integrates it, written out here: RK4 in
-    safe_substeps sub-steps, lock_wheels after each, bit for bit; and the plant takes whichever
+    safe_substeps sub-steps, the held wheels kept through each, lock_wheels after each, bit for
+    bit; and the plant takes whichever
     path handling_dynamics picks."""
     from chassis_lab.core.integrate import integrate
     from chassis_lab.core.plant import HandlingDynamics
@@ -114,7 +115,8 @@ def test_reference_is_rk4_with_safe_substeps_and_wheel_lock():
         for _, x, steer, torque, fz, mu in CASES[:12]:
             args = (steer, torque, fz, mu, P, opts)
             expected = integrate(hm.derivatives, x, DT, hm.safe_substeps(x, DT, *args), *args,
-                                 after_substep=lambda a, b: hm.lock_wheels(a, b, torque))
+                                 after_substep=lambda a, b: hm.lock_wheels(a, b, torque),
+                                 held=lambda a, dx: hm.held_wheels(a, dx, torque))
             np.testing.assert_array_equal(ours.step(x, steer, torque, fz, mu), expected)
             t = hm.tyre_state(x, steer, fz, mu, P, opts)
             assert ours.accelerations(x, steer, fz, mu) == (float(np.sum(t.fx_body)) / P.m,

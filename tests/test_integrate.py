@@ -100,12 +100,13 @@ def test_fourth_order_on_a_handling_manoeuvre():
 def test_braking_to_standstill_stays_finite_stops_and_does_not_reverse():
     brake = np.full(4, -3000.0)                          # far beyond R_w F_x,peak ≈ 1030 N·m
     lock = lambda a, b: hd.lock_wheels(a, b, brake)  # noqa: E731
+    hold = lambda a, dx: hd.held_wheels(a, dx, brake)  # noqa: E731
     x = hd.straight_running(P, 20.0)
     dt, trace = 0.01, []
     for _ in range(400):
         args = (0.0, brake, FZ, MU, P)
         x = integrate(hd.derivatives, x, dt, hd.safe_substeps(x, dt, *args), *args,
-                      after_substep=lock)
+                      after_substep=lock, held=hold)
         trace.append(x)
     trace = np.array(trace)
     assert np.all(np.isfinite(trace))

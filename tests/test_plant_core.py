@@ -134,3 +134,19 @@ def test_each_snapshot_carries_the_steering_angle_its_driver_sets_at_its_own_ins
     if name == 'j_turn_25ms':
         at_t0 = next(snap for snap in snaps if snap.stamp_ns == 500_000_000)
         assert at_t0.steer == pytest.approx(0.03) and snaps[499].steer == 0.0
+
+
+def test_the_drivers_brake_has_its_own_path_and_locks_a_wheel_on_a_dry_road():
+    """The brake is not a yaw actuator: 2 500 N·m (its limit; 4 000 asked) reaches every wheel
+    beyond the actuators' 1 000 N·m, and on a dry road that locks them (1 000 N·m cannot: a
+    wheel's peak force is about 4 300 N × 0.3 m)."""
+    s = Scenario(SCENARIOS / 'dry_lane_change_30ms.yaml',
+                 ['driver.type=none', 'driver.brake_torque=4000', 'driver.brake_start=0.1',
+                  'duration=0.6', 'faults=torque_fl:outage@0'])
+    assert s.plant['torque_limit'] == 1000.0 and s.plant['driver.brake_limit'] == 2500.0
+    plant = build_plant(s.plant, s.vehicle)
+    snaps = simulate.run(plant, {})
+    omega = np.array([snap.h[3:7] for snap in snaps])
+    assert np.all(omega[-1] == 0.0)                          # locked, the outage's wheel too
+    np.testing.assert_array_equal(snaps[-1].torque, -2500.0)
+    assert snaps[-1].brake == 2500.0        # what the brakes were asked for, within their limit

@@ -14,7 +14,8 @@ pytestmark = pytest.mark.skipif(jit.numba is None, reason='numba is not installe
 
 FIELDS = tuple(Snapshot.__dataclass_fields__)
 RIDE_FAULTS = 'faults=force_fl:stuck@0.3,force_rr:degradation:0.5@0.2,force_fr:amplification:1.5@0.25'
-TORQUE_FAULTS = 'faults=torque_rr:outage@0.4,torque_fl:stuck@0.6,torque_rl:amplification:1.2@0.2'
+TORQUE_FAULTS = ('faults=torque_rr:outage@0.4,torque_fl:stuck@0.6,torque_rl:amplification:1.2@0.2,'
+                 'brake_rr:outage@0.4,brake_rl:degradation:0.5@0.3,brake_fr:stuck@0.7')
 
 RUNS = {
     'ride LQR, bump': ('bump_80kmh', 'lqr', ['duration=1.5', 'road.bump.start=10']),
@@ -27,7 +28,7 @@ RUNS = {
     'full passive, pure pursuit, rough road': ('full_iso3888_rough_80kmh', None, ['duration=3']),
     'handling, no yaw control, sine, outage, brake': (
         'dry_lane_change_30ms_outage', 'none', ['duration=2.5', 'driver.brake_torque=200',
-                                               'driver.brake_start=1.0']),
+                                               'driver.brake_start=1.0', 'driver.brake_limit=180']),
     'handling, no yaw control, ISO lane change, μ patches': (
         'iso3888_80kmh', 'none', ['duration=2', 'road.mu_patches=20:30:0.5']),
     'full LQR, sine, brake, torque faults, μ split': (
@@ -119,8 +120,11 @@ def test_the_cases_exercise_what_they_claim():
     assert fast.actuators['suspension']._stuck and fast.liftoffs.sum() > 0
     (fast, _, log, _, _), _ = _both(*RUNS['full LQR, sine, brake, torque faults, μ split'])
     torque = log.column('torque')
-    assert torque[-1, 3] == 0.0 and torque[-1, 2] == pytest.approx(-300.0)   # outage; 1.2 × brake
+    # no yaw law: the brakes' faults alone (rr out, rl at half, fr stuck at the full 250 N·m)
+    np.testing.assert_allclose(torque[-1], [-250.0, -250.0, -125.0, 0.0], rtol=1e-12)
     assert len(set(log.column('mu')[:, 0])) >= 2 and np.ptp(log.column('steer')) > 0.039
+    (fast, _, log, _, _), _ = _both(*RUNS['handling, no yaw control, sine, outage, brake'])
+    assert log.column('brake')[-1] == 180.0 and log.column('torque')[-1, 0] == -180.0   # limit
     # the yaw law and the FDD: the outage found and the wheel dropped, the brake on, the limit hit
     (_, laws, log, _, observers), _ = _both(*RUNS['handling RSMC + FDD, outage, brake'])
     since = observers['faults'].verdict.since

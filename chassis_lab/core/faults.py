@@ -3,15 +3,17 @@
 A fault schedule is a comma-separated string (the plant parameter ``faults``) of entries
 ``ACTUATOR:KIND[:FACTOR]@START``:
 
-- ACTUATOR: ``torque_<wheel>`` (a wheel's drive/brake torque) or ``force_<corner>`` (a
-  suspension actuator), wheels and corners named fl, fr, rl, rr;
+- ACTUATOR: ``torque_<wheel>`` (a wheel's drive/brake torque actuator, the yaw controller's),
+  ``brake_<wheel>`` (a wheel's friction brake, the driver's) or ``force_<corner>`` (a suspension
+  actuator), wheels and corners named fl, fr, rl, rr;
 - KIND: ``outage`` (delivers nothing), ``degradation:F`` (delivers F × command, 0 ≤ F < 1),
   ``amplification:F`` (F × command, F > 1), ``stuck`` (keeps delivering what it delivered just
   before the fault);
 - START: simulation time (s) from which the fault acts, exactly: the command of the first step
   whose stamp is ≥ START is the first one affected.
 
-Example: ``torque_rr:outage@1.5`` is the DYC thesis' rear-right outage (its wheel 3).
+Example: ``torque_rr:outage@1.5`` is the DYC thesis' rear-right outage (its wheel 3); the
+thesis' actuator also brakes, so its μ-split run adds ``brake_rr:outage@1.5``.
 """
 from dataclasses import dataclass
 import math
@@ -21,7 +23,8 @@ import numpy as np
 from .params import ParameterError
 
 KINDS = ('outage', 'degradation', 'amplification', 'stuck')
-ACTUATOR_KINDS = {'torque': 'torque', 'force': 'suspension'}   #: name prefix → command kind
+#: name prefix → the kind of actuator
+ACTUATOR_KINDS = {'torque': 'torque', 'brake': 'brake', 'force': 'suspension'}
 CORNERS = ('fl', 'fr', 'rl', 'rr')
 
 
@@ -36,7 +39,7 @@ class Fault:
 
     @property
     def command_kind(self):
-        """'torque' or 'suspension'."""
+        """'torque', 'brake' or 'suspension'."""
         return ACTUATOR_KINDS[self.actuator.split('_')[0]]
 
     @property
@@ -67,7 +70,8 @@ def parse_faults(text, owner='plant_node'):
         actuator, kind = parts[0].strip(), parts[1].strip()
         prefix, _, corner = actuator.partition('_')
         if prefix not in ACTUATOR_KINDS or corner not in CORNERS:
-            raise bad(f"names no actuator (torque_<wheel> or force_<corner>, wheels {', '.join(CORNERS)})")
+            raise bad('names no actuator (torque_<wheel>, brake_<wheel> or force_<corner>, '
+                      f"wheels {', '.join(CORNERS)})")
         if kind not in KINDS:
             raise bad(f"has no known kind (one of {', '.join(KINDS)})")
         try:

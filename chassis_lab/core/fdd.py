@@ -64,9 +64,10 @@ amplified wheel's, which made the reliable SMC answer a torque that was no longe
 spin the car in the dry lane change). A stuck actuator alarms once the command has moved far
 enough from T_s.
 
-The command T is what the actuators were asked for: the yaw controller's torque plus the
-driver's brake (:func:`demand`; the plant adds the brake to the controller's command), clipped
-at the actuators' known limit. :class:`FddObserver` (:func:`build_fdd`) does this for a run.
+The command T is the torque the wheel was asked for: the yaw controller's torque clipped at the
+actuators' known limit, plus the driver's brake, which acts on its own path beside the actuator
+(:func:`demand`). The brake is taken as −torque, against a wheel turning forwards: the FDD is for
+a car driving forwards. :class:`FddObserver` (:func:`build_fdd`) does this for a run.
 
 Tuning (:data:`FDD_PARAMS`), from the fault-free runs of the dry and snow lane changes, the
 μ-split braking, ISO 3888-1, the J-turn and the full car's ISO 3888-1 on a class C road, each
@@ -163,11 +164,11 @@ def measurements(snapshot):
                         steer=float(snapshot.steer), mu=np.array(snapshot.mu, dtype=float))
 
 
-def demand(torque, stamp_ns, brake=(0.0, 0)):
-    """What the actuators were asked for over the step stamped ``stamp_ns``: the yaw controller's
-    ``torque`` (4, N·m) plus the driver's brake (``brake`` = (torque N·m, start ns), as the
-    plant's: −torque on every wheel from its start)."""
-    torque = np.asarray(torque, dtype=float)
+def demand(torque, stamp_ns, brake=(0.0, 0), limit=math.inf):
+    """The torque each wheel was asked for over the step stamped ``stamp_ns``: the yaw
+    controller's ``torque`` (4, N·m) clipped at the actuators' ``limit``, plus the driver's brake
+    (``brake`` = (torque N·m, start ns): −torque on every wheel from its start)."""
+    torque = np.clip(np.asarray(torque, dtype=float), -limit, limit)
     brake_torque, start_ns = brake
     return torque - brake_torque if brake_torque > 0.0 and stamp_ns >= start_ns else torque
 
@@ -196,8 +197,9 @@ class WheelFdd:
 
     ``params`` and ``slip`` are the controller's handling model (static loads), ``dt`` the
     nominal step (s; a gap of another length between measurements is discretised exactly for
-    its own length), ``torque_limit`` the actuators' known saturation (commands are clipped
-    at it, as the plant does). Deterministic: the same calls give the same verdicts.
+    its own length), ``torque_limit`` the actuators' known saturation (:class:`FddObserver`
+    clips the controller's commands at it, as the plant does; :meth:`update` takes the torques
+    the wheels were asked for). Deterministic: the same calls give the same verdicts.
     """
 
     def __init__(self, params, slip=hm.THESIS_SLIP, dt=1e-3, settings=FddSettings(),
@@ -281,8 +283,7 @@ class WheelFdd:
         self._last = (meas, f_hat)
         p, s = self.params, self.settings
         h = (meas.stamp_ns - prev.stamp_ns) * 1e-9
-        limit = self.torque_limit
-        T = np.clip(np.asarray(commanded_torque, dtype=float), -limit, limit)
+        T = np.asarray(commanded_torque, dtype=float)
         f_mean = 0.5 * (f_prev + f_hat)
         rate = (meas.omega - prev.omega) / h
         model = (T - p.R_w * f_mean) / p.I_w
@@ -401,9 +402,9 @@ class FddObserver:
     """The FDD as an observer of a run (``simulate.run``'s ``observers``, fdd_node):
     ``update(snapshot, commands)`` with the commands of the previous step ({kind: 4 values},
     the wheel torques under 'torque'; empty at the first snapshot) gives the :class:`Verdict`.
-    What the actuators were asked for over that step is the yaw controller's torque minus the
-    driver's brake, which the previous snapshot carries (the pedal is known to a car's
-    controller, like the steering wheel)."""
+    What each wheel was asked for over that step is the yaw controller's torque, clipped at the
+    actuators' limit, minus the driver's brake, which the previous snapshot carries (the pedal
+    is known to a car's controller, like the steering wheel)."""
 
     def __init__(self, fdd):
         self.fdd = fdd
@@ -431,8 +432,8 @@ class FddObserver:
         meas = measurements(snapshot)
         torque = None
         if self._previous is not None and meas.stamp_ns > self._previous[0]:
-            torque = (np.asarray((commands or {}).get('torque', np.zeros(4)), dtype=float)
-                      - self._previous[1])
+            torque = demand((commands or {}).get('torque', np.zeros(4)), 0,
+                            (self._previous[1], 0), self.fdd.torque_limit)
         self._previous = (meas.stamp_ns, float(snapshot.brake))
         return self.fdd.update(meas, torque)
 

@@ -11,8 +11,11 @@ up. :func:`speed` and :func:`side_slip` recover v and β. The pose (X, Y, ψ) is
 a manoeuvre's path comes out of the same integration.
 
 Braking a wheel to a stop is not smooth (the brake holds the wheel at ω = 0 instead of spinning
-it backwards), so it is not in :func:`derivatives`: an integrator applies :func:`lock_wheels`
-after each sub-step. :func:`safe_substeps` sizes those sub-steps for explicit RK4.
+it the other way), so it is not in :func:`derivatives`: an integrator applies
+:func:`lock_wheels` after each sub-step. :func:`safe_substeps` sizes those sub-steps for
+explicit RK4. The driver's friction brake opposes the wheel's rotation
+(:func:`friction_brake`). The slips hold for either direction of travel, so a car that spins
+and slides backwards keeps tyres that only take energy out (slip power ≤ 0).
 
 The tyres are the thesis' Magic Formula (:mod:`chassis_lab.core.tyre`); how slips are formed
 and combined is chosen by :class:`SlipOptions`, whose default is the thesis'.
@@ -95,11 +98,12 @@ class SlipOptions:
     velocity, v_x − y_i γ, v_y + x_i γ, for both (slip ratio along the wheel's heading), which
     matters in tight turns.
 
-    ``speed_floor`` (m/s) bounds from below the slip-ratio denominator and the wheel-frame
-    forward speed under the slip-angle arctangent. 1 m/s keeps the wheel-spin eigenvalue
+    ``speed_floor`` (m/s) bounds from below the slip-ratio denominator and the magnitude of the
+    wheel-frame forward speed under the slip-angle arctangent. 1 m/s keeps the wheel-spin eigenvalue
     ≈ −R_w² C_κ/(I_w v) finite (≈ −1.5e4 1/s for the thesis car) while leaving every manoeuvre
-    above walking pace exact.
-    The model is for forward motion: v_x < 0 is outside it (the floors only keep it finite).
+    above walking pace exact. Backwards (v_x < 0) the same formulas hold with signed speeds: a
+    wheel rolling backwards has ω < 0 and κ = 0, and α is measured from the wheel's heading
+    reversed, so F_y still opposes the sideways slide.
     """
 
     kinematics: str = 'thesis'
@@ -202,17 +206,21 @@ def tyre_state(x, steer, fz, mu, p, opts=THESIS_SLIP):
     ``steer`` is δ_f (rad, left positive), ``fz`` the four normal loads (N), ``mu`` the road
     friction per wheel (scalar or four values).
 
-    Wheels never spin backwards in this model (drive cannot do it going forward, and
-    :func:`lock_wheels` stops brakes from doing it), so ω < 0 is read as a locked wheel: an RK4
-    stage that overshoots a braked wheel past ω = 0 must not see its tyre dragging the car
-    backwards, which at crawling speed is enough to reverse the car.
+    Each force opposes its own slip velocity, whatever the direction of travel: F_x has the sign
+    of R_w ω − v (κ), F_y the sign of −v_across (α), so the tyres never give energy to the car
+    (:func:`slip_power`). A wheel never turns against its contact point's travel here (a torque
+    against the turning is a brake, and :func:`lock_wheels` holds it at ω = 0), so an ω of the
+    other sign is read as a locked wheel: an RK4 stage that overshoots a braked wheel past
+    zero must not see its tyre drag the car the other way, which at crawling speed reverses it.
     """
     x = np.asarray(x, dtype=float)
     rolling, along, across = _wheel_velocities(x, steer, p, opts)
     # δ − atan(v_y,i/v_x,i) written in the wheel frame, so that it is the thesis' formula above
-    # the floor and vanishes at standstill instead of becoming δ.
-    alpha = -np.arctan(across / np.maximum(along, opts.speed_floor))
-    kappa = tyre.slip_ratio(np.maximum(x[OMEGA], 0.0), rolling, p.R_w, opts.speed_floor)
+    # the floor and vanishes at standstill instead of becoming δ; |along| keeps F_y against the
+    # slide when the wheel moves backwards.
+    alpha = -np.arctan(across / np.maximum(np.abs(along), opts.speed_floor))
+    omega = np.where(rolling >= 0.0, np.maximum(x[OMEGA], 0.0), np.minimum(x[OMEGA], 0.0))
+    kappa = tyre.slip_ratio(omega, rolling, p.R_w, opts.speed_floor)
     f = tyre.tyre_forces(kappa, alpha, fz, mu, opts.combined)
     delta = np.array([steer, steer, 0.0, 0.0])
     cos_d, sin_d = np.cos(delta), np.sin(delta)
@@ -222,6 +230,31 @@ def tyre_state(x, steer, fz, mu, p, opts=THESIS_SLIP):
     return TyreState(kappa=kappa, alpha=alpha, fx=f.fx, fy=f.fy, fx_body=fx_body, fy_body=fy_body,
                      moment=pos_x * fy_body - pos_y * fx_body,
                      dfx_dkappa=f.dfx_dkappa, dfy_dalpha=f.dfy_dalpha)
+
+
+def slip_power(x, steer, fz, mu, p, opts=THESIS_SLIP):
+    """Power (W, per wheel) of the tyre forces on car and wheel together, in the model's own
+    slip velocities: F_x (v − R_w ω) + F_y v_across, v the speed the slip ratio is formed from.
+
+    It is the rate at which the tyres take energy from the car's motion and the wheels' spin
+    (≤ 0: a tyre dissipates). With ``kinematics='corner'`` these are the contact points' real
+    velocities; the thesis' kinematics use the CG speed along every wheel.
+    """
+    x = np.asarray(x, dtype=float)
+    rolling, _, across = _wheel_velocities(x, steer, p, opts)
+    t = tyre_state(x, steer, fz, mu, p, opts)
+    return t.fx * (rolling - p.R_w * x[OMEGA]) + t.fy * across
+
+
+def friction_brake(omega, torque):
+    """Wheel torques (N·m) of a friction brake of ``torque`` (≥ 0, scalar or 4) at spins ``omega``
+    (rad/s): −torque on a wheel turning forwards or at rest, +torque on one turning backwards.
+
+    The direction is taken at the start of a step and held over it; :func:`lock_wheels` keeps a
+    wheel whose brake stops it within the step at ω = 0.
+    """
+    omega = np.asarray(omega, dtype=float)
+    return np.where(omega >= 0.0, -1.0, 1.0) * torque
 
 
 def derivatives(x, steer, torque, fz, mu, p, opts=THESIS_SLIP):
@@ -246,20 +279,39 @@ def derivatives(x, steer, torque, fz, mu, p, opts=THESIS_SLIP):
 
 
 def lock_wheels(x_before, x_after, torque):
-    """Hold at ω = 0 every braked wheel (torque < 0) that a sub-step took from ω ≥ 0 to ω < 0.
+    """Hold at ω = 0 every wheel whose torque opposed its turning and that a sub-step took
+    across zero: torque < 0 from ω ≥ 0 to ω < 0, or torque > 0 from ω < 0 to ω > 0.
 
-    A brake is friction: it opposes rotation with up to |T| and cannot drive a wheel backwards.
-    The smooth model applies −|T| regardless of ω, so an integrator calls this after each
-    sub-step (e.g. ``after_substep=lambda a, b: lock_wheels(a, b, torque)``). A locked wheel
-    whose tyre torque exceeds the brake spins up again on its own, since then ω̇ > 0. Returns a
-    new state; the inputs are not modified.
+    A torque against the rotation is a brake (the thesis' "brake negative" going forwards, and
+    :func:`friction_brake`'s going backwards): friction, which stops a wheel and cannot turn it
+    the other way. The smooth model applies the torque regardless of ω, so an integrator calls
+    this after each sub-step (e.g. ``after_substep=lambda a, b: lock_wheels(a, b, torque)``),
+    and keeps a wheel already held there through the sub-step (:func:`held_wheels`).
+    A locked wheel whose tyre torque exceeds the brake turns again on its own. A positive torque
+    on a wheel at rest is drive, and is not held. Returns a new state; the inputs are not
+    modified.
     """
     x_after = np.array(x_after, dtype=float)
     torque = np.asarray(torque, dtype=float)
     before, after = np.asarray(x_before, dtype=float)[OMEGA], x_after[OMEGA]
-    hold = (torque < 0.0) & (before >= 0.0) & (after < 0.0)
+    hold = (((torque < 0.0) & (before >= 0.0) & (after < 0.0))
+            | ((torque > 0.0) & (before < 0.0) & (after > 0.0)))
     x_after[OMEGA] = np.where(hold, 0.0, after)
     return x_after
+
+
+def held_wheels(x, dx, torque):
+    """Mask of the state's components that stay put through a sub-step from ``x`` (ẋ ``dx``):
+    the spin of each wheel its brake holds locked, at ω = 0 with torque < 0 and ω̇ < 0.
+
+    :func:`lock_wheels` keeps such a wheel at 0 after the sub-step; an integrator also keeps it
+    there within (``integrate(..., held=lambda x, dx: held_wheels(x, dx, torque))``), for its
+    RK4 stages must not see it turn backwards: a car standing on locked wheels would read them as
+    driven and creep off backwards.
+    """
+    hold = np.zeros(np.shape(x), dtype=bool)
+    hold[OMEGA] = (np.asarray(x)[OMEGA] == 0.0) & (np.asarray(torque) < 0.0) & (dx[OMEGA] < 0.0)
+    return hold
 
 
 def stiffest_rate(x, steer, torque, fz, mu, p, opts=THESIS_SLIP):
@@ -276,8 +328,8 @@ def stiffest_rate(x, steer, torque, fz, mu, p, opts=THESIS_SLIP):
     torque = np.asarray(torque, dtype=float)
     rolling, _, _ = _wheel_velocities(x, steer, p, opts)
     floor = opts.speed_floor
-    omega = np.maximum(x[OMEGA], 0.0)
-    denom = np.maximum(np.maximum(np.abs(rolling), p.R_w * omega), floor)
+    omega = x[OMEGA]
+    denom = np.maximum(np.maximum(np.abs(rolling), p.R_w * np.abs(omega)), floor)
     zero = np.zeros(4)
     c_kappa = np.abs(tyre.pure_slip(tyre.THESIS_LONGITUDINAL, zero, fz, mu)[1])
     c_alpha = np.abs(tyre.pure_slip(tyre.THESIS_LATERAL, zero, fz, mu)[1])

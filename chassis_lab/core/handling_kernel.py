@@ -52,15 +52,17 @@ LONG, LAT = MF, MF + N_MF
 N_CONST = MF + 2 * N_MF
 # the work array ``w`` (N_WORK, 10): rows 0..3 the tyre coefficients held over a step, one row
 # per wheel (columns T_*), then the RK4 state, stage state and k1..k4, then per-wheel scratch,
-# then the (F_z, μ) the coefficients are of (columns 0..3, 4..7; column 8 is 1.0 once they are).
+# then the (F_z, μ) the coefficients are of (columns 0..3, 4..7; column 8 is 1.0 once they are),
+# then the wheels held locked through the current sub-step.
 # The key holds F_z and μ only: a work array belongs to the one constants array ``c`` it was made
 # with (one HandlingKernel each); shared between two, it would keep the other's coefficients.
 T_BX, T_EX, T_SX, T_BY, T_EY, T_SY, T_KP, T_AP, T_CK, T_CA = range(10)
 W_X, W_XS, W_K1, W_K2, W_K3, W_K4 = range(4, 10)
 W_FX, W_FY, W_FXB, W_FYB, W_DENOM, W_HELD = range(10, 16)
 W_KEY = 16
+W_HOLD = 17
 _FORCE_ROWS = (W_FX, W_FY, W_FXB, W_FYB)
-N_WORK = 17
+N_WORK = 18
 #: what moved since a wheel's forces in ``w`` were worked out, for :func:`_wheel_forces`: anything,
 #: only that wheel's spin ω (so only its slip ratio κ) or only the steering angle (so, with the
 #: thesis' kinematics, only the front slip angles α)
@@ -262,13 +264,15 @@ def _wheel_forces(x, cos_s, sin_s, c, w, i, v_cg, moved):
 def _slip_angle(along, across, floor):
     """A wheel's α of its contact point's speeds along and across its heading
     (handling.tyre_state)."""
-    return -math.atan(across / _maximum(along, floor))
+    return -math.atan(across / _maximum(abs(along), floor))
 
 
 @_jit
 def _slip_ratio(omega, rolling, R_w, floor):
     """A wheel's κ at spin ``omega`` and rolling speed ``rolling`` (handling.tyre_state)."""
-    roll = R_w * _maximum(omega, 0.0)
+    # a wheel turning against its contact point's travel reads as locked (handling.tyre_state)
+    spin = _maximum(omega, 0.0) if rolling >= 0.0 else -_maximum(-omega, 0.0)
+    roll = R_w * spin
     return (roll - rolling) / _maximum(_maximum(abs(rolling), abs(roll)), floor)
 
 
@@ -328,8 +332,8 @@ def _stiffest_rate(x, cos_s, sin_s, torque, c, w):
             cos_d = cos_s if front else 1.0
             sin_d = sin_s if front else 0.0
             rolling = (vx - pos_y * r) * cos_d + (vy + pos_x * r) * sin_d
-        omega = _maximum(x[3 + i], 0.0)
-        w[W_DENOM, i] = _maximum(_maximum(abs(rolling), R_w * omega), floor)
+        omega = x[3 + i]
+        w[W_DENOM, i] = _maximum(_maximum(abs(rolling), R_w * abs(omega)), floor)
         held = torque[i] < 0.0 and omega == 0.0
         w[W_HELD, i] = 1.0 if held else 0.0
         any_held = any_held or held
@@ -402,6 +406,14 @@ def step_after_accelerations(x0, steer, torque, fz, mu, c, w, out):
 
 
 @_jit
+def _hold(k, w):
+    """Zero the spin rates in ``k`` of the wheels held through the sub-step."""
+    for i in range(4):
+        if w[W_HOLD, i] == 1.0:
+            k[3 + i] = 0.0
+
+
+@_jit
 def _step_from(x0, steer, torque, fz, mu, c, w, out, forces_at_x0):
     """:func:`_step`; ``forces_at_x0``: ``w`` holds the tyre forces at ``x0`` already."""
     _check_shapes(x0, torque, fz, mu, w)
@@ -421,19 +433,28 @@ def _step_from(x0, steer, torque, fz, mu, c, w, out, forces_at_x0):
             _derivatives_of_forces(x, torque, c, w, k1)
         else:
             _derivatives(x, cos_s, sin_s, torque, c, w, k1)
+        for i in range(4):             # handling.held_wheels
+            held = x[3 + i] == 0.0 and torque[i] < 0.0 and k1[3 + i] < 0.0
+            w[W_HOLD, i] = 1.0 if held else 0.0
+        _hold(k1, w)
         for j in range(10):
             xs[j] = x[j] + half * k1[j]
         _derivatives(xs, cos_s, sin_s, torque, c, w, k2)
+        _hold(k2, w)
         for j in range(10):
             xs[j] = x[j] + half * k2[j]
         _derivatives(xs, cos_s, sin_s, torque, c, w, k3)
+        _hold(k3, w)
         for j in range(10):
             xs[j] = x[j] + h * k3[j]
         _derivatives(xs, cos_s, sin_s, torque, c, w, k4)
+        _hold(k4, w)
         for j in range(10):
             out[j] = x[j] + sixth * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         for i in range(3, 7):          # lock_wheels(x, out, torque)
-            if torque[i - 3] < 0.0 and x[i] >= 0.0 and out[i] < 0.0:
+            t = torque[i - 3]
+            if (t < 0.0 and x[i] >= 0.0 and out[i] < 0.0) or (t > 0.0 and x[i] < 0.0
+                                                              and out[i] > 0.0):
                 out[i] = 0.0
         for j in range(10):
             x[j] = out[j]
@@ -568,7 +589,8 @@ class NumpyHandling:
         args = (steer, torque, fz, mu, self.params, self.slip)
         n = hm.safe_substeps(x, self.dt, *args, max_substeps=self.max_substeps)
         return integrate(hm.derivatives, x, self.dt, n, *args,
-                         after_substep=lambda a, b: hm.lock_wheels(a, b, torque))
+                         after_substep=lambda a, b: hm.lock_wheels(a, b, torque),
+                         held=lambda a, dx: hm.held_wheels(a, dx, torque))
 
     def accelerations(self, x, steer, fz, mu):
         """Body-frame accelerations (a_x, a_y), m/s², from the tyre forces at ``x``."""

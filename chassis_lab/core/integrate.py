@@ -5,6 +5,8 @@ call (zero-order hold: what a digital controller applies between its samples).
 """
 import operator
 
+import numpy as np
+
 
 def rk4_step(f, x, h, *args):
     """One classical fourth-order Runge–Kutta step of length ``h`` (s)."""
@@ -15,17 +17,23 @@ def rk4_step(f, x, h, *args):
     return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
-def integrate(f, x, dt, substeps, *args, after_substep=None):
+def integrate(f, x, dt, substeps, *args, after_substep=None, held=None):
     """Advance ``x`` by ``dt`` (s) in ``substeps`` equal RK4 steps with ``args`` held constant.
 
     ``after_substep(x_before, x_after) -> x`` is applied after every sub-step, for what a smooth
-    ẋ cannot express (e.g. :func:`chassis_lab.core.handling.lock_wheels`).
+    ẋ cannot express (e.g. :func:`chassis_lab.core.handling.lock_wheels`). ``held(x, ẋ) ->
+    mask`` names, at each sub-step's start, the components that stay as they are through it
+    (every stage sees them unchanged: e.g. :func:`chassis_lab.core.handling.held_wheels`).
     """
     substeps = operator.index(substeps)
     if substeps < 1:
         raise ValueError(f'substeps = {substeps} must be >= 1')
     h = dt / substeps
     for _ in range(substeps):
-        x_next = rk4_step(f, x, h, *args)
+        hold = None if held is None else held(x, f(x, *args))
+        if hold is not None and hold.any():
+            x_next = rk4_step(lambda s, *a: np.where(hold, 0.0, f(s, *a)), x, h, *args)
+        else:
+            x_next = rk4_step(f, x, h, *args)
         x = x_next if after_substep is None else after_substep(x, x_next)
     return x

@@ -18,7 +18,9 @@ Step order (the node graph and the offline runner share it): snapshot k is taken
 the actuator values applied until then (those of step k−1, zero before the first command) and
 the steering angle the driver sets at t_k; the commands for step k are clipped at their limits,
 passed through the actuator faults, and held over [t_k, t_k+1), as are the steering angle and
-the friction under each wheel.
+the friction under each wheel. The driver's brake is not a command: it goes through the
+brakes' own actuators (``brakes``: their limit, their faults ``brake_<wheel>``) and adds to each
+wheel's torque against the wheel's turning at t_k (``handling.friction_brake``).
 
 Ride part: the exact discretisation, with the road read linearly between its step samples. With
 contact options (``RideOptions``), a step in which no contact force acts at either end is the
@@ -89,7 +91,7 @@ class Snapshot:
     x: np.ndarray = None     #: ride state (14), see ride.STATE_NAMES
     u: np.ndarray = None     #: suspension actuator force applied per corner (4), N
     h: np.ndarray = None     #: handling state (10), see handling.STATE_NAMES
-    torque: np.ndarray = None  #: wheel torque applied (4), N·m (drive positive)
+    torque: np.ndarray = None  #: torque on each wheel (4) until t, actuator + brake, N·m (drive +)
     steer: float = 0.0       #: front steering angle at t, rad (left positive)
     brake: float = 0.0       #: the driver's brake torque on each wheel from t, N·m (≥ 0)
     wheel_angle: np.ndarray = None   #: wheel rotation angles (4), rad in (−π, π]
@@ -600,7 +602,9 @@ class RidePlant(_Plant):
             self._road = fk.pack_road(self.road)
         fixed_mu = np.full(4, np.nan) if self._mu is None else self._mu
         return (0, s, n, self._rc, np.zeros(1), np.zeros((1, 1)), self._road,
-                np.array([self.dt_ns, self.speed]), np.zeros(2), rk.DRIVER_PROFILE, np.zeros(0),
+                np.array([self.dt_ns, self.speed]),
+                (np.zeros(2),) + Actuators('brake', math.inf).kernel_arrays(), rk.DRIVER_PROFILE,
+                np.zeros(0),
                 _no_path(), np.zeros(6),
                 rk.friction_array(self.friction, self.model.params.wheelbase),
                 (self._distance, self._road_height, self._road_rate, fixed_mu))
@@ -620,11 +624,13 @@ class HandlingPlant(_Plant):
     command_kinds = ('torque',)
 
     def __init__(self, params, slip, driver, friction, speed, dt_ns, steps, actuators, bounds,
-                 brake=(0.0, 0)):
+                 brake=(0.0, 0), brakes=None):
         super().__init__(dt_ns, steps, actuators)
         self.params = params
         self.driver = driver
         self.brake_torque, self.brake_start_ns = brake
+        #: the friction brakes (:class:`~chassis_lab.core.faults.Actuators` of kind 'brake')
+        self.brakes = brakes if brakes is not None else Actuators('brake', math.inf)
         self.friction = friction
         self.initial_speed = float(speed)
         self.bounds = bounds
@@ -633,10 +639,13 @@ class HandlingPlant(_Plant):
 
     def reset(self):
         super().reset()
+        self.brakes.reset()
         self.h = hm.straight_running(self.params, self.initial_speed)
         self.wheel_angle = np.zeros(4)
         self.distance = 0.0
         self.spun_out = self.reversed = False
+        #: torque on each wheel over the last step: the actuator's plus the friction brake's
+        self.wheel_torque = np.zeros(4)
         self.tyre_load = self._normal_loads()
         self._sense()
         #: True: each step is one compiled call (``plant_kernel``: the same numbers)
@@ -696,19 +705,11 @@ class HandlingPlant(_Plant):
 
     @property
     def torque(self):
-        return self.actuators['torque'].applied
+        return self.wheel_torque
 
     def _brake(self):
         """The driver's brake torque on each wheel over the coming step, N·m."""
         return self.brake_torque if self.k * self.dt_ns >= self.brake_start_ns else 0.0
-
-    def step(self, commands):
-        """As :meth:`_Plant.step`; the driver's brake adds to the torque command from its start."""
-        brake = self._brake()
-        if brake > 0.0:
-            commands = dict(commands, torque=np.asarray(commands.get('torque', np.zeros(4)),
-                                                        dtype=float) - brake)
-        super().step(commands)
 
     def snapshot(self):
         zero = np.zeros(4)
@@ -728,6 +729,9 @@ class HandlingPlant(_Plant):
         self.wheel_angle = np.pi - np.mod(np.pi - turned, 2.0 * np.pi)   # into (−π, π]
 
     def _advance(self, applied):
+        braking = self.brakes.apply(np.full(4, self._brake()), self.k * self.dt_ns)
+        self.wheel_torque = applied['torque'] + hm.friction_brake(self.h[hm.OMEGA], braking)
+        applied = dict(applied, torque=self.wheel_torque)
         if not self.compiled:
             self._advance_python(applied)
             return
@@ -770,13 +774,16 @@ class HandlingPlant(_Plant):
         dynamics = self.handling._dynamics
         return (self._KERNEL_MODEL, self._s, self._n, self._rc, dynamics._c, dynamics._w,
                 self._road, np.array([self.dt_ns, 0.0]),
-                np.array([self.brake_torque, self.brake_start_ns], dtype=float), code, profile,
+                (np.array([self.brake_torque, self.brake_start_ns], dtype=float),)
+                + self.brakes.kernel_arrays(), code, profile,
                 path, path_params, rk.friction_array(self.friction, self.params.wheelbase),
                 (np.zeros(1), np.zeros((1, 4)), np.zeros((1, 4)), np.zeros(4)))
 
     def _from_kernel(self, model, log, row):
         self.distance = float(self._s[fk.S_DISTANCE])
         self.steer, self.mu = float(log[_STEER][row]), log[_MU][row].copy()
+        self.wheel_torque = log[_TORQUE][row].copy()
+        self.brakes.from_kernel(*model[8][4:])
         self._read_flags()
 
     def _handling_state(self):
@@ -804,14 +811,14 @@ class FullPlant(HandlingPlant):
     command_kinds = ('suspension', 'torque')
 
     def __init__(self, model, road, coupling, handling_params, slip, driver, friction, speed,
-                 dt_ns, steps, actuators, bounds, brake=(0.0, 0)):
+                 dt_ns, steps, actuators, bounds, brake=(0.0, 0), brakes=None):
         self.model = model
         self.road = road
         self.coupling_params = coupling
         self.ride = RideDynamics(model, road, dt_ns * 1e-9, coupled=True)
         self._transfer = _load_transfer(model.params, coupling, handling_params)
         super().__init__(handling_params, slip, driver, friction, speed, dt_ns, steps, actuators,
-                         bounds, brake)
+                         bounds, brake, brakes)
 
     def reset(self):
         self.x = np.zeros(self.model.A.shape[0])
@@ -869,7 +876,7 @@ class FullPlant(HandlingPlant):
         return code if code != fk.OK else super()._check()
 
 
-_STEER, _MU = _SNAPSHOT_FIELDS.index('steer'), _SNAPSHOT_FIELDS.index('mu')
+_STEER, _MU, _TORQUE = (_SNAPSHOT_FIELDS.index(name) for name in ('steer', 'mu', 'torque'))
 
 
 def _no_path():

@@ -8,8 +8,8 @@ law (``dyc.SlidingModeYawKernel``, SMC and RSMC); an observer when it is the FDD
 (``fdd.FddObserver`` of a ``WheelFddKernel``). Other runs take the step-by-step path. Each step
 here is what that path does, in its order and with the same compiled pieces: the FDD takes
 snapshot k with the torque asked for over the step before, the laws command from snapshot k
-(RSMC with the FDD's verdict of the step before), the driver's brake, the actuators' clipping
-and faults (``faults.Actuators.apply``), the plant's step (``plant_kernel``), then the driver and
+(RSMC with the FDD's verdict of the step before), the actuators' clipping and faults
+(``faults.Actuators.apply``), the driver's brake beside them, the plant's step (``plant_kernel``), then the driver and
 the friction at the new instant and snapshot k+1 written into the run's log. The numbers are the
 same to the bit (tested, scenario by scenario), and so are the laws' and the FDD's states at the
 end.
@@ -142,8 +142,9 @@ def _yaw_and_fdd(yaw, use_fdd, fdd, k, stamp, h, steer, mu, brake_now, torque_cm
         for c in range(4):
             torque_cmd[c] = out[yk.O_TORQUE + c]
         at_limit = int(out[yk.O_AT_LIMIT])
-    for c in range(4):
-        fdd_demand[c] = torque_cmd[c] - brake_now
+    limit = fc[yk.FC_LIMIT] if fc.shape[0] > 0 else np.inf
+    for c in range(4):      # fdd.demand: the command clipped at the actuators' limit, the brake
+        fdd_demand[c] = min(max(torque_cmd[c], -limit), limit) - brake_now
     return at_limit
 
 
@@ -164,11 +165,13 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, yaw, use_fdd, f
     (u_limit, u_faults, u_starts, u_stuck, u_applied, u_counts,
      t_limit, t_faults, t_starts, t_stuck, t_applied, t_counts) = actuators
     distances, heights, rates, fixed_mu = ride_road
+    pedal, b_limit, b_faults, b_starts, b_stuck, b_applied, b_counts = brake
     mu = np.empty(4)
     for c in range(4):
         mu[c] = mu_col[k, c]
     steer = steer_col[k]
     u_cmd, t_cmd, scratch, x_next = np.empty(4), np.empty(4), np.empty(4), np.empty(pk.N_RIDE)
+    t_wheel, b_cmd = np.zeros(4), np.empty(4)
     law, x, h = laws[0], s[pk.S_X:pk.S_X + pk.N_RIDE], s[pk.S_H:pk.S_H + pk.N_HANDLING]
     w0, linear = s[pk.S_ROAD:pk.S_ROAD + 4], pk.linear_matrix(rc)
     while k < k_end:
@@ -177,18 +180,21 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, yaw, use_fdd, f
         _law_command(law, gains, x, stamp, law_counts, u_cmd, scratch)
         _actuate(u_cmd, u_limit, u_faults, u_starts, u_stuck, u_applied, u_counts, stamp, scratch)
         if model != 0:
-            brake_now = brake[0] if stamp >= brake[1] else 0.0
+            brake_now = pedal[0] if stamp >= pedal[1] else 0.0
             law_counts[1] += _yaw_and_fdd(yaw, use_fdd, fdd, k, float(stamp), h, steer, mu,
                                           brake_now, t_cmd)
-            if brake[0] > 0.0 and stamp >= brake[1]:
-                for c in range(4):
-                    t_cmd[c] = t_cmd[c] - brake[0]
             _actuate(t_cmd, t_limit, t_faults, t_starts, t_stuck, t_applied, t_counts, stamp,
                      scratch)
+            for c in range(4):
+                b_cmd[c] = brake_now
+            _actuate(b_cmd, b_limit, b_faults, b_starts, b_stuck, b_applied, b_counts, stamp,
+                     scratch)
+            for c in range(4):      # handling.friction_brake
+                t_wheel[c] = t_applied[c] + (-b_applied[c] if h[3 + c] >= 0.0 else b_applied[c])
             if model == 1:
-                code = pk.full_step(s, u_applied, t_applied, steer, mu, rc, hc, hw, road, n)
+                code = pk.full_step(s, u_applied, t_wheel, steer, mu, rc, hc, hw, road, n)
             else:
-                code = pk.handling_step(s, t_applied, steer, mu, rc, hc, hw, n)
+                code = pk.handling_step(s, t_wheel, steer, mu, rc, hc, hw, n)
         else:
             code = pk.ride_step(s, x, w0, u_applied, heights[k + 1], distances[k],
                                 distances[k + 1], linear, rc, road, n, x_next)
@@ -225,10 +231,10 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, yaw, use_fdd, f
             for j in range(pk.N_HANDLING):
                 h_col[k, j] = h[j]
             for c in range(4):
-                torque_col[k, c] = t_applied[c]
+                torque_col[k, c] = t_wheel[c]
                 angle_col[k, c] = s[pk.S_ANGLE + c]
             steer_col[k] = steer
-            brake_col[k] = brake[0] if k * dt_ns >= brake[1] else 0.0
+            brake_col[k] = pedal[0] if k * dt_ns >= pedal[1] else 0.0
         else:
             steer_col[k], brake_col[k] = 0.0, 0.0
     return k, pk.OK

@@ -37,7 +37,7 @@ PLANT_PARAMS = (
     TORQUE_LIMIT_PARAM,
     Param('faults', '', 'actuator faults, comma-separated ACTUATOR:KIND[:FACTOR]@START, e.g. '
           "'torque_rr:outage@1.5' (kinds outage, degradation:F, amplification:F, stuck; actuators "
-          'torque_<wheel>, force_<corner>)'),
+          'torque_<wheel>, brake_<wheel>, force_<corner>)'),
     BETA_MAX_PARAM,
     Param('bound.speed', 150.0, 'a speed beyond this ends the run as physically impossible', 'm/s',
           0.0, 1000.0, lo_open=True),
@@ -46,14 +46,19 @@ PLANT_PARAMS = (
           lo_open=True),
     Param('handling.kinematics', 'thesis', "slips: 'thesis' (CG speed in every slip ratio, slip "
           "angles without the track) or 'corner' (each wheel's own velocity)", choices=KINEMATICS),
-    Param('handling.combined_slip', 'pure', "'pure' slip (the thesis') or 'ellipse' (a braking "
-          "tyre loses cornering force, normalised-slip friction ellipse)", choices=COMBINED),
+    Param('handling.combined_slip', 'auto', "'pure' slip (the thesis': a locked wheel keeps its "
+          "cornering force), 'ellipse' (a braking tyre loses cornering force, normalised-slip "
+          "friction ellipse) or 'auto': 'ellipse' for model 'full', 'pure' for 'handling'",
+          choices=('auto',) + COMBINED),
     Param('handling.speed_floor', 1.0, 'floor of the speeds the slips divide by', 'm/s', 0.01,
           10.0),
     *DRIVER_PARAMS,
-    Param('driver.brake_torque', 0.0, "the driver's brake: this torque on every wheel from "
-          "driver.brake_start, through the wheel's torque actuator (added to the yaw "
-          "controller's command, then limited, then its faults)", 'N·m', 0.0, 1e5),
+    Param('driver.brake_torque', 0.0, "the driver's brake: this friction torque on every wheel "
+          "from driver.brake_start, against its turning, through the brakes' own path (limit "
+          "driver.brake_limit, faults brake_<wheel>; the yaw actuators' limit and faults do not "
+          "act on it)", 'N·m', 0.0, 1e5),
+    Param('driver.brake_limit', 2500.0, "the most torque a wheel's friction brake gives (enough "
+          "to lock a wheel on a dry road)", 'N·m', 0.0, 1e5),
     Param('driver.brake_start', 0.5, 'when the driver brakes', 's', 0.0, 3600.0),
     Param('bound.displacement', 1.0, 'a heave beyond this ends the run as diverged', 'm', 0.0, 100.0,
           lo_open=True),
@@ -163,7 +168,8 @@ def check_plant(values):
         raise ParameterError(f"{PLANT_NODE}: model 'ride' drives straight at constant speed; a "
                              "driver that steers or brakes needs model 'handling' or 'full'")
     for fault in parse_faults(values['faults'], PLANT_NODE):
-        if fault.command_kind not in MODEL_COMMANDS[model]:
+        brakes = ('brake',) if model != 'ride' else ()
+        if fault.command_kind not in MODEL_COMMANDS[model] + brakes:
             raise ParameterError(f"{PLANT_NODE}: parameter 'faults': model {model!r} has no "
                                  f'actuator {fault.actuator}')
     build_friction(values)
@@ -209,10 +215,20 @@ def build_friction(values):
     return roads.Friction(left=left, right=right, patches=patches)
 
 
+def combined_slip(values):
+    """The tyre's combined-slip rule of validated plant values, 'auto' resolved by the model: the
+    full car gets the friction ellipse (a car braking in a bend must lose grip), the handling
+    car the thesis' pure slip (its figures are made with it)."""
+    rule = values['handling.combined_slip']
+    if rule != 'auto':
+        return rule
+    return 'ellipse' if values['model'] == 'full' else 'pure'
+
+
 def slip_options(values):
     """The handling model's :class:`~chassis_lab.core.handling.SlipOptions`."""
     return SlipOptions(kinematics=values['handling.kinematics'],
-                       combined=values['handling.combined_slip'],
+                       combined=combined_slip(values),
                        speed_floor=values['handling.speed_floor'])
 
 
@@ -252,14 +268,16 @@ def build_plant(values, vehicle):
     h = vehicle.handling
     # The pure-pursuit driver steers from the rear axle, l_r behind the CG the pose is of.
     driver = build_driver(values, h.wheelbase, vehicle.width, rear_axle=h.l_r, owner=PLANT_NODE)
-    brake = (values['driver.brake_torque'], round(values['driver.brake_start'] * 1e9))
+    # what the brakes are asked for, within their limit: what the state reports, which the yaw
+    # law and the FDD read
+    brake = (min(values['driver.brake_torque'], values['driver.brake_limit']),
+             round(values['driver.brake_start'] * 1e9))
+    timing.update(brake=brake, brakes=Actuators('brake', values['driver.brake_limit'], faults))
     if model == 'handling':
-        return HandlingPlant(params=h, slip=slip_options(values), driver=driver, brake=brake,
-                             **timing)
+        return HandlingPlant(params=h, slip=slip_options(values), driver=driver, **timing)
     return FullPlant(model=ride_model(vehicle.ride, ride_options(values)),
                      road=build_road(values, vehicle.ride), coupling=vehicle.coupling,
-                     handling_params=h, slip=slip_options(values), driver=driver, brake=brake,
-                     **timing)
+                     handling_params=h, slip=slip_options(values), driver=driver, **timing)
 
 
 def recorded_values(values):

@@ -268,14 +268,14 @@ def fdd_update(fs, fc, stamp_ns, omega, v_x, v_y, yaw_rate, steer, mu, torque, f
             fs[F_OMEGA + i], fs[F_FHAT + i] = omega[i], f_hat[i]
         return
     h = (stamp_ns - fs[F_STAMP]) * 1e-9
-    gain, limit = fc[FC_GAIN], fc[FC_LIMIT]
+    gain = fc[FC_GAIN]
     R_w, I_w = fc[FC_R_W], fc[FC_I_W]
     phi = math.exp(-gain * h)
     g = -math.expm1(-gain * h) / gain
     forget = math.exp(-h / fc[FC_WINDOW])
     lo_scale, hi_scale = fc[FC_BAND_LOW] - 1.0, fc[FC_BAND_HIGH] - 1.0
     for i in range(4):
-        T = min(max(torque[i], -limit), limit)
+        T = torque[i]
         f_mean = 0.5 * (fs[F_FHAT + i] + f_hat[i])
         prev_omega = fs[F_OMEGA + i]
         rate = (omega[i] - prev_omega) / h

@@ -19,6 +19,8 @@ plant_node:
     speed: 30.0                 # m/s, initial; no throttle
     duration: 6.0               # s
     dt: 0.001                   # s
+    handling:
+      combined_slip: pure       # the thesis' tyre (the handling car's default)
     road:
       type: flat
       mu: 1.0

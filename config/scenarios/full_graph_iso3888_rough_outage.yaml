@@ -25,6 +25,11 @@ plant_node:
     speed: 22.222222222222222   # m/s = 80 km/h
     duration: 7.5               # s
     dt: 0.001
+    handling:
+      # The thesis' pure slip, not the full car's default friction ellipse: the yaw law and the FDD
+      # model pure slip on static loads, and on the ellipse this car defeats them (RSMC: β 2.91
+      # rad, a spin; all four wheels flagged; the driver alone keeps β at 0.017 rad).
+      combined_slip: pure
     ride:
       tyre_contact: unilateral
       end_stops: true

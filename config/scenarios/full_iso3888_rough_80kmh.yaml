@@ -16,6 +16,8 @@ plant_node:
     speed: 22.222222222222222   # m/s = 80 km/h
     duration: 7.5               # s
     dt: 0.001
+    handling:
+      combined_slip: ellipse    # a braking tyre loses cornering force (the full car's default)
     ride:
       tyre_contact: unilateral
       end_stops: true

@@ -16,6 +16,8 @@ plant_node:
     speed: 22.222222222222222   # m/s = 80 km/h
     duration: 7.5               # s: 20 m run-in, 110 m course, 30 m run-out
     dt: 0.001
+    handling:
+      combined_slip: pure       # the thesis' tyre (the handling car's default)
     road:
       type: flat
       mu: 1.0

@@ -15,6 +15,8 @@ plant_node:
     speed: 25.0
     duration: 5.0
     dt: 0.001
+    handling:
+      combined_slip: pure       # the thesis' tyre (the handling car's default)
     road:
       type: flat
       mu: 1.0

@@ -19,6 +19,8 @@ plant_node:
     speed: 40.0                 # m/s
     duration: 4.0               # s
     dt: 0.001
+    handling:
+      combined_slip: pure       # the thesis' tyre (the handling car's default)
     road:
       type: flat
       mu_left: 1.0

@@ -2,10 +2,9 @@
 # 0.3 under the right ones, no steering. The thesis says the speed falls to about 35.5 m/s in
 # about 3 s, i.e. the car brakes, but not how: here the driver brakes every wheel with 400 N·m
 # from 0.5 s (1333 N at the ground), which the low-μ wheels cannot transmit (their peak is about
-# 1030 N at the static load), so
-# the braking forces differ left and right and yaw the car towards the high-μ side.
-# With the thesis' fault: the rear-right torque actuator (its wheel 3) fails at 1.5 s. Without
-# it: mu_split_40ms.yaml.
+# 1030 N at the static load), so the braking forces differ left and right and yaw the car
+# towards the high-μ side. With the thesis' fault: the rear-right torque actuator (its wheel 3),
+# which also brakes the wheel, fails at 1.5 s. Without it: mu_split_40ms.yaml.
 chassis_lab:
   ros__parameters:
     description: "DYC thesis mu-split braking from 40 m/s, rear-right outage at 1.5 s"
@@ -17,10 +16,13 @@ chassis_lab:
 plant_node:
   ros__parameters:
     model: handling
-    faults: torque_rr:outage@1.5  # the thesis' wheel 3 (rear right)
+    # the thesis' wheel 3 (rear right); its actuator is also the wheel's brake, so both go
+    faults: torque_rr:outage@1.5, brake_rr:outage@1.5
     speed: 40.0                 # m/s
     duration: 4.0               # s
     dt: 0.001
+    handling:
+      combined_slip: pure       # the thesis' tyre (the handling car's default)
     road:
       type: flat
       mu_left: 1.0

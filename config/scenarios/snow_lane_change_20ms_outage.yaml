@@ -17,6 +17,8 @@ plant_node:
     speed: 20.0                 # m/s
     duration: 6.0               # s
     dt: 0.001
+    handling:
+      combined_slip: pure       # the thesis' tyre (the handling car's default)
     road:
       type: flat
       mu: 0.35
