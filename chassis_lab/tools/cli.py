@@ -1,4 +1,4 @@
-"""chassis-lab: the umbrella command (run, offline, faults, record, replay, analyze, lqr,
+"""chassis-lab: the umbrella command (run, offline, faults, study, record, replay, analyze, lqr,
 bicycle, params, bench)."""
 import argparse
 from contextlib import contextmanager
@@ -141,6 +141,40 @@ def build_parser():
     form.add_argument('--markdown', action='store_true', help='print a Markdown table')
     form.add_argument('--json', action='store_true', help='print the rows as JSON')
     flt.add_argument('--quiet', action='store_true', help='no progress output')
+
+    from .study import CARS, FAULT_KINDS as STUDY_KINDS, FRICTION, MANOEUVRES, ROADS
+    sty = sub.add_parser('study', formatter_class=argparse.RawDescriptionHelpFormatter,
+                         help='the robustness study of yaw control and the FDD: manoeuvres x '
+                         'cars x roads x friction x faults, offline',
+                         description='Run a matrix of cells offline (each manoeuvre on each car, '
+                         'road and friction; rough roads only on the full car, whose loads they '
+                         'move): without yaw control, with the yaw law fault-free, and with it '
+                         'under each fault kind on each wheel. Print per cell peak side slip '
+                         '(none vs law), false alarms, detections, isolation, delays, and the '
+                         'totals against the targets: no false alarm, no spin the law causes, '
+                         'no peak beta raised by more than 10 %, outage <= 100 ms, degradation '
+                         '<= 500 ms, stuck <= 300 ms (p95), isolation >= 95 %, beta kept within '
+                         'beta_max in >= 95 % of the faulty runs whose fault-free run keeps it. '
+                         'A spin is |beta| > 1 rad.',
+                         epilog='example: chassis-lab study --cars full_lqr --seeds 2 --markdown')
+    for option, choices in (('manoeuvres', MANOEUVRES), ('cars', CARS), ('roads', ROADS),
+                            ('friction', FRICTION)):
+        sty.add_argument(f'--{option}', default=','.join(choices), metavar='A,B,...',
+                         help=f"{option} (default all: {', '.join(choices)})")
+    sty.add_argument('--seeds', type=checks.count, default=5,
+                     help='ISO 8608 road seeds per rough class (default 5)')
+    sty.add_argument('--kinds', default=','.join(STUDY_KINDS), metavar='K1,K2,...',
+                     help=f"fault kinds (default {','.join(STUDY_KINDS)})")
+    sty.add_argument('--law', default='rsmc', choices=('rsmc', 'smc'), help='yaw law (default rsmc)')
+    sty.add_argument('--jobs', type=checks.count, default=None,
+                     help='processes to run the cases on (default: one per core)')
+    sty.add_argument('--totals-only', action='store_true', help='print the totals only')
+    sty.add_argument('--plot', metavar='FILE.png', type=Path,
+                     help='draw peak side slip with the law against without it, per car')
+    form = sty.add_mutually_exclusive_group()
+    form.add_argument('--markdown', action='store_true', help='print Markdown tables')
+    form.add_argument('--json', action='store_true', help='print every run as JSON')
+    sty.add_argument('--quiet', action='store_true', help='no progress output')
 
     lqr = sub.add_parser('lqr', help='design the LQR suspension and print K, weights and modes',
                          description='Design the thesis LQR (cost on body motion, body '
@@ -571,6 +605,57 @@ def cmd_faults(args):
     print(summary(rows))
 
 
+def cmd_study(args):
+    import time
+    from ..core.faults import parse_faults
+    from . import study as st
+    from .fault_table import as_json
+    chosen = {}
+    for option, known in (('manoeuvres', st.MANOEUVRES), ('cars', st.CARS), ('roads', st.ROADS),
+                          ('friction', st.FRICTION)):
+        chosen[option] = checks.names(getattr(args, option), f'--{option}')
+        unknown = sorted(set(chosen[option]) - set(known))
+        if unknown:
+            raise ParameterError(f"--{option}: {', '.join(unknown)} not among {', '.join(known)}")
+    kinds = checks.names(args.kinds, '--kinds')
+    for kind in kinds:
+        parse_faults(f'torque_fl:{kind}@1', owner='--kinds')
+    cells = st.cells(chosen['manoeuvres'], chosen['cars'], chosen['roads'], args.seeds,
+                     chosen['friction'])
+    if not cells:
+        raise ParameterError('the chosen cars, roads and friction leave no cell to run')
+    start = time.monotonic()
+
+    def progress(done, total, row):
+        if not args.quiet:
+            left = (time.monotonic() - start) / done * (total - done)
+            print(f'\r{done}/{total} runs, about {left:.0f} s left'.ljust(50), end='',
+                  file=sys.stderr, flush=True)
+    from ..config import config_dir
+    scenarios = config_dir() / 'scenarios'
+    results = st.study(scenarios, cells, args.law, kinds, args.jobs, progress)
+    if not args.quiet:
+        print(f'\r{sum(2 + len(r["faults"]) for r in results.values())} runs in '
+              f'{time.monotonic() - start:.0f} s'.ljust(50), file=sys.stderr)
+    summary = st.summarise(results)
+    if args.plot:
+        from .plots import study_plot
+        beta_max = {r['none'].beta_max for r in results.values()}
+        study_plot(args.plot, results, min(beta_max), title=f'{len(cells)} cells, law {args.law}')
+    if args.json:
+        print(json.dumps({'law': args.law, 'cells': [
+            {'cell': c.label, 'none': as_json([r['none']])[0], 'law': as_json([r['law']])[0],
+             'faults': as_json(r['faults'])} for c, r in results.items()],
+            'totals': [dict(zip(('quantity', 'value', 'target', 'met'), t))
+                       for t in st.totals(summary, kinds)]}, indent=1))
+        return
+    if not args.totals_only:
+        print(st.cell_table(results, kinds, markdown=args.markdown))
+        print()
+    print(f'{len(cells)} cells, law {args.law}:')
+    print(st.totals_table(st.totals(summary, kinds), markdown=args.markdown))
+
+
 def cmd_bicycle(args):
     from dataclasses import replace
     from ..core import bicycle_smc as bs
@@ -680,8 +765,8 @@ def _main(argv):
         parser.commands[args.command].error(f'unrecognized arguments: {" ".join(extra)}')
     from .launcher import RunError
     from .replay import ReplayError
-    command = {'offline': cmd_offline, 'run': cmd_run, 'faults': cmd_faults, 'record': cmd_record,
-               'replay': cmd_replay, 'analyze': cmd_analyze, 'lqr': cmd_lqr,
+    command = {'offline': cmd_offline, 'run': cmd_run, 'faults': cmd_faults, 'study': cmd_study,
+               'record': cmd_record, 'replay': cmd_replay, 'analyze': cmd_analyze, 'lqr': cmd_lqr,
                'bicycle': cmd_bicycle, 'params': cmd_params, 'bench': cmd_bench}[args.command]
     try:
         if getattr(args, 'json', False):

@@ -21,6 +21,7 @@ from ..core.simulate import run
 
 FAULT_KINDS = ('outage', 'degradation:0.5', 'amplification:1.5', 'stuck')
 ONSETS = (1.5, 3.0)     #: s: the thesis' outage time, and in the lane change's second half
+SPIN = 1.0              #: rad: a side slip beyond it is a spin (57°: no driver catches it)
 
 
 @dataclass(frozen=True)
@@ -54,6 +55,7 @@ class FaultRow:
     beta_peak: float        #: rad, peak |β| from the onset (whole run for the baseline)
     beta_max: float         #: rad, the scenario's limit
     v_end: float            #: m/s
+    spun: bool = False      #: |β| passed SPIN at some time in the run (the car spun)
 
     @property
     def beta_ok(self):
@@ -66,36 +68,37 @@ def fault_cases(wheels=hm.WHEELS, kinds=FAULT_KINDS, onsets=ONSETS):
 
 
 def run_case(scenario_path, overrides, law, case):
-    """The :class:`FaultRow` of one case (offline)."""
+    """The :class:`FaultRow` of one case (offline); a law without the FDD (``none``) alarms
+    nothing."""
     from ..config import Scenario
     from ..core.scenario import build_plant
     scenario = Scenario(scenario_path, [*overrides, f"plant_node:faults='{case.schedule}'"])
     names = scenario.controllers(law)
     observers = scenario.observers(names)
-    if 'faults' not in observers:
-        raise ValueError(f'yaw law {law!r} runs without the FDD; the table needs smc or rsmc')
     plant = build_plant(scenario.plant, scenario.vehicle)
     snapshots = run(plant, scenario.laws(names), observers=observers)
-    verdict = observers['faults'].verdict
+    verdict = observers['faults'].verdict if 'faults' in observers else None
     onset_ns = 0 if case.wheel is None else round(case.onset * 1e9)
-    alarmed = verdict.failed
-    false_alarms = tuple(w for w, since in zip(hm.WHEELS, verdict.since)
+    alarmed = () if verdict is None else verdict.failed
+    since_all = (None,) * 4 if verdict is None else verdict.since
+    false_alarms = tuple(w for w, since in zip(hm.WHEELS, since_all)
                          if since is not None and (w != case.wheel or since < onset_ns))
     detected_at = delay = None
     eff = float('nan')
-    if case.wheel is not None:
+    if case.wheel is not None and verdict is not None:
         i = hm.WHEELS.index(case.wheel)
         since = verdict.since[i]
         if since is not None and since >= onset_ns:
             detected_at, delay = since * 1e-9, (since - onset_ns) * 1e-9
         if verdict.effectiveness_valid[i]:
             eff = float(verdict.effectiveness[i])
-    beta = np.array([abs(float(hm.side_slip(s.h))) for s in snapshots if s.stamp_ns >= onset_ns])
+    beta = np.abs(hm.side_slip(np.array([s.h for s in snapshots])))
+    after = np.array([s.stamp_ns >= onset_ns for s in snapshots])
     return FaultRow(case=case, alarmed=alarmed, detected_at=detected_at, delay=delay,
                     isolated=case.wheel is not None and alarmed == (case.wheel,),
                     false_alarms=false_alarms, effectiveness=eff,
-                    beta_peak=float(beta.max()), beta_max=float(scenario.plant['beta_max']),
-                    v_end=float(snapshots[-1].h[hm.VX]))
+                    beta_peak=float(beta[after].max()), beta_max=float(scenario.plant['beta_max']),
+                    v_end=float(snapshots[-1].h[hm.VX]), spun=bool(beta.max() > SPIN))
 
 
 def _run_one(job):
@@ -106,7 +109,12 @@ def fault_table(scenario_path, overrides=(), law='rsmc', cases=None, jobs=None, 
     """[FaultRow] of ``cases`` (default :func:`fault_cases`), run on ``jobs`` processes
     (default: one per core; never more than cases); ``progress(done, total, row)`` after each."""
     cases = fault_cases() if cases is None else cases
-    work = [(scenario_path, tuple(overrides), law, c) for c in cases]
+    return run_cases([(scenario_path, tuple(overrides), law, c) for c in cases], jobs, progress)
+
+
+def run_cases(work, jobs=None, progress=None):
+    """[FaultRow] of ``work`` ([(scenario path, overrides, law, FaultCase)], in order), run as
+    :func:`fault_table` runs its cases."""
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(work)))
     rows = []
     # Workers ignore SIGINT: Ctrl-C (to the terminal's group or to this process alone) reaches
@@ -140,10 +148,14 @@ def table_text(rows, markdown=False):
             ' '.join(r.false_alarms) or 'none', _fmt(r.effectiveness, '.2f'),
             f'{r.beta_peak:.4f}', f'{r.beta_max:.4f}', 'yes' if r.beta_ok else 'NO',
             f'{r.v_end:.1f}'))
+    return text_table(head, lines, markdown)
+
+
+def text_table(head, lines, markdown=False):
+    """Rows of strings under ``head`` as aligned text (first column left) or Markdown."""
     if markdown:
         out = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
-        out += ['| ' + ' | '.join(cells) + ' |' for cells in lines]
-        return '\n'.join(out)
+        return '\n'.join(out + ['| ' + ' | '.join(cells) + ' |' for cells in lines])
     widths = [max(len(c) for c in col) for col in zip(head, *lines)]
     fmt = '  '.join(f'{{:<{w}}}' if i == 0 else f'{{:>{w}}}' for i, w in enumerate(widths))
     return '\n'.join(fmt.format(*cells) for cells in (head, *lines))

@@ -280,3 +280,39 @@ def report_figures(out_dir, context, runs, window=None, title=''):
             plot_panels(path, context, trajectories, panels, window, heading)
         out[stem] = (caption, path)
     return out
+
+
+def study_plot(path, results, beta_max, title=''):
+    """The robustness study at a glance (``study.study``'s results): per cell, peak |β| without
+    yaw control against peak |β| under the law fault-free (left) and under its faults (right,
+    each run), a marker per car, with the diagonal (the law changes nothing) and β_max."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5), sharey=True)
+    cars = sorted({cell.car for cell in results})
+    for n, car in enumerate(cars):
+        mine = {c: r for c, r in results.items() if c.car == car}
+        none = np.array([r['none'].beta_peak for r in mine.values()])
+        law = np.array([r['law'].beta_peak for r in mine.values()])
+        axes[0].scatter(none, law, s=18, color=f'C{n}', label=car)
+        pairs = [(r['none'].beta_peak, f.beta_peak) for r in mine.values() for f in r['faults']]
+        if pairs:
+            axes[1].scatter(*np.array(pairs).T, s=8, color=f'C{n}', alpha=0.5, label=car)
+    for ax, what in zip(axes, ('fault-free', 'each fault')):
+        ax.set_xscale('log')
+        ax.set_yscale('log')
+        low, high = 1e-3, 4.0
+        ax.plot([low, high], [low, high], color='k', lw=0.8, label='no change')
+        ax.axhline(beta_max, color='k', ls=':', lw=0.8, label='β_max')
+        ax.axvline(beta_max, color='k', ls=':', lw=0.8)
+        ax.set_xlim(low, high)
+        ax.set_ylim(low, high)
+        ax.set_xlabel('peak |β| without yaw control [rad]')
+        ax.set_title(f'with the yaw law, {what}')
+        ax.grid(True, which='both', lw=0.3)
+    axes[0].set_ylabel('peak |β| with the yaw law [rad]')
+    axes[0].legend(loc='upper left', fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
