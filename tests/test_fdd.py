@@ -327,3 +327,19 @@ def test_an_outage_is_visible_only_above_the_threshold_over_the_low_band(band, t
     assert messages == ['torque actuator OK', fdd.UNTESTED, fdd.UNTESTED,
                         'torque actuator failed since 0.007 s']
     assert [m for _, _, m, _ in fdd.wheel_statuses(verdict)][:3] == ['torque actuator OK'] * 3
+
+
+def test_a_model_with_the_cars_own_kinematics_ends_the_false_alarms():
+    """The J-turn on the handling car with corner kinematics: the FDD and the yaw law on the
+    thesis' slips (the CG speed in every slip ratio) see phantom slip on the free-rolling wheels
+    and flag all four healthy ones; with ``model.kinematics=corner`` (the wheels' own speeds
+    from the measured yaw rate) nothing is flagged fault-free, and an outage or a degradation is
+    found on its wheel alone within 40 ms."""
+    from chassis_lab.tools.fault_table import FaultCase, run_case
+    path, base = SCENARIOS / 'j_turn_25ms.yaml', ['handling.kinematics=corner', 'duration=3']
+    assert run_case(path, base, 'rsmc', FaultCase()).alarmed == hm.WHEELS
+    own = [*base, 'model.kinematics=corner']
+    assert run_case(path, own, 'rsmc', FaultCase()).alarmed == ()
+    for case in (FaultCase('rr', 'outage', 1.5), FaultCase('fl', 'degradation:0.5', 1.5)):
+        row = run_case(path, own, 'rsmc', case)
+        assert row.isolated and 0.03 < row.delay < 0.04     # the scenario's persistence: 30 ms

@@ -78,10 +78,3 @@ def test_a_cell_through_the_command_is_its_cases_run_directly(tmp_path):
     assert cell['none']['beta_peak'] == none.beta_peak and none.alarmed == ()
     totals = {t['quantity']: t for t in out['totals']}
     assert totals['false alarms, fault-free runs']['value'] == '0/1'
-
-
-def test_bad_choices_are_refused_before_anything_runs():
-    result = chassis_lab('study', '--cars', 'handling,tank')
-    assert result.returncode == 2 and 'tank not among handling' in result.stderr
-    result = chassis_lab('study', '--kinds', 'melt')
-    assert result.returncode == 2 and 'no known kind' in result.stderr

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import dyc, fdd
+from . import handling as hm
 from .jit import enabled as compiled
 from .kernels import matvec
 from .reference import REFERENCE_PARAMS
@@ -195,7 +196,8 @@ class ObserverSpec:
     build: object     #: build(validated node values, Vehicle) -> observer with .update(snapshot, commands)
 
 
-FDD_PARAMS_NODE = (VEHICLE_PARAM, TORQUE_LIMIT_PARAM, *fdd.FDD_PARAMS, NEWEST_STATE_PARAM,
+FDD_PARAMS_NODE = (VEHICLE_PARAM, TORQUE_LIMIT_PARAM, *hm.MODEL_SLIP_PARAMS, *fdd.FDD_PARAMS,
+                   NEWEST_STATE_PARAM,
                    RECORDERS_PARAM,
                    Param('command_wait', True, 'lockstep: answer state k only with the torque '
                          'command of state k-1, however late it comes (runs repeat bit for bit); '

@@ -18,8 +18,9 @@ snapshot to four wheel torques, N·m, drive positive).
   T_r = −G_r⁺ [φ + G_n û_n − γ̈_d + c·ė + (ρ + η)·sat(s/Φ)]. Plain SMC keeps using all four.
 
 The controller's model is the handling model with the static normal loads of its vehicle (what
-a controller can know without load sensors) and the road friction of the state (known, as in
-the thesis); a full car's load transfer is a model error the gain ρ covers.
+a controller can know without load sensors), the road friction of the state (known, as in the
+thesis) and the slips of ``model.kinematics`` and ``model.combined_slip`` (the thesis' by
+default); a full car's load transfer is a model error the gain ρ must cover.
 """
 from dataclasses import dataclass
 
@@ -235,6 +236,7 @@ def yaw_params(vehicle_param, torque_limit_param, beta_max_param, reference_para
               choices=YAW_LAWS),
         torque_limit_param,
         beta_max_param,
+        *hm.MODEL_SLIP_PARAMS,
         Param('smc.eta', 10.0, 'reaching gain η (the thesis\')', 'rad/s³', 0.0, 1e6, lo_open=True),
         Param('smc.c', 1.0, 'sliding surface s = de/dt + c e (the thesis\')', '1/s', 0.0, 1e3,
               lo_open=True),
@@ -264,7 +266,7 @@ def build_yaw_law(values, vehicle, dt=1e-3):
     p = vehicle.handling
     gains = SmcGains(eta=values['smc.eta'], c=values['smc.c'], phi=values['smc.phi'],
                      rho=values['smc.rho'])
-    dynamics, reference = handling_dynamics(p, hm.THESIS_SLIP, dt), build_reference(values, p)
+    dynamics, reference = handling_dynamics(p, hm.model_slip(values), dt), build_reference(values, p)
     compiled = getattr(dynamics, 'compiled', False) and reference.kernel_constants() is not None
     law = SlidingModeYawKernel if compiled else SlidingModeYaw
     return law(p, dynamics, reference, gains, values['torque_limit'],

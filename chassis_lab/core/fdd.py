@@ -441,10 +441,11 @@ class FddObserver:
 def build_fdd(values, vehicle, dt=1e-3):
     """The :class:`FddObserver` of validated FDD node values (``fdd.*``, ``torque_limit``) for a
     :class:`~chassis_lab.core.vehicle.Vehicle`'s handling model on its static loads, with the
-    thesis' slips."""
+    slips of ``model.*`` (``handling.MODEL_SLIP_PARAMS``, the thesis' by default)."""
     vehicle.require('handling')
-    cls = WheelFddKernel if enabled() and hm.THESIS_SLIP.combined == 'pure' else WheelFdd
-    monitor = cls(vehicle.handling, hm.THESIS_SLIP, dt, FddSettings.from_values(values),
+    slip = hm.model_slip(values)
+    cls = WheelFddKernel if enabled() and slip.combined == 'pure' else WheelFdd
+    monitor = cls(vehicle.handling, slip, dt, FddSettings.from_values(values),
                   values.get('torque_limit', math.inf))
     return FddObserver(monitor)
 

@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from . import tyre
-from .params import numeric_dataclass
+from .params import Param, numeric_dataclass
 from .ride import GRAVITY
 
 WHEELS = ('fl', 'fr', 'rl', 'rr')
@@ -120,6 +120,21 @@ class SlipOptions:
 
 
 THESIS_SLIP = SlipOptions()
+
+#: the slips of a controller's own model (yaw_smc_node, fdd_node), the thesis' by default
+MODEL_SLIP_PARAMS = (
+    Param('model.kinematics', 'thesis', "slips of the controller's model: 'thesis' (the CG "
+          "speed in every slip ratio) or 'corner' (each wheel's own velocity, from the measured "
+          "yaw rate and the car's geometry)", choices=KINEMATICS),
+    Param('model.combined_slip', 'pure', "the controller's tyre: 'pure' slip (the thesis') or "
+          "'ellipse' (a braking tyre loses cornering force)", choices=tyre.COMBINED),
+)
+
+
+def model_slip(values):
+    """The :class:`SlipOptions` of a controller's validated values (:data:`MODEL_SLIP_PARAMS`)."""
+    return SlipOptions(kinematics=values.get('model.kinematics', 'thesis'),
+                       combined=values.get('model.combined_slip', 'pure'))
 
 
 @dataclass(frozen=True)

@@ -168,8 +168,10 @@ def build_parser():
     sty.add_argument('--law', default='rsmc', choices=('rsmc', 'smc'), help='yaw law (default rsmc)')
     sty.add_argument('--jobs', type=checks.count, default=None,
                      help='processes to run the cases on (default: one per core)')
+    _set_arg(sty, "into every run after the cell's own, e.g. model.kinematics=corner (the "
+             "controllers' model) or yaw_smc_node:smc.rho=20")
     sty.add_argument('--totals-only', action='store_true', help='print the totals only')
-    sty.add_argument('--plot', metavar='FILE.png', type=Path,
+    sty.add_argument('--plot', metavar='FILE.png', type=checks.figure_file,
                      help='draw peak side slip with the law against without it, per car')
     form = sty.add_mutually_exclusive_group()
     form.add_argument('--markdown', action='store_true', help='print Markdown tables')
@@ -624,6 +626,11 @@ def cmd_study(args):
                      chosen['friction'])
     if not cells:
         raise ParameterError('the chosen cars, roads and friction leave no cell to run')
+    from ..config import config_dir
+    from .fault_table import FaultCase
+    scenarios = config_dir() / 'scenarios'
+    for cell in cells:     # every cell's parameters refused here, not in a worker
+        Scenario(*cell.job(scenarios, args.law, FaultCase(), tuple(args.overrides))[:2])
     start = time.monotonic()
 
     def progress(done, total, row):
@@ -631,9 +638,7 @@ def cmd_study(args):
             left = (time.monotonic() - start) / done * (total - done)
             print(f'\r{done}/{total} runs, about {left:.0f} s left'.ljust(50), end='',
                   file=sys.stderr, flush=True)
-    from ..config import config_dir
-    scenarios = config_dir() / 'scenarios'
-    results = st.study(scenarios, cells, args.law, kinds, args.jobs, progress)
+    results = st.study(scenarios, cells, args.law, kinds, args.jobs, progress, args.overrides)
     if not args.quiet:
         print(f'\r{sum(2 + len(r["faults"]) for r in results.values())} runs in '
               f'{time.monotonic() - start:.0f} s'.ljust(50), file=sys.stderr)

@@ -72,12 +72,13 @@ class Cell:
     def label(self):
         return f'{self.manoeuvre} {self.car} {self.road} {self.friction}'
 
-    def job(self, scenarios, law, case):
-        """(scenario path, overrides, law, case) of one run in this cell."""
+    def job(self, scenarios, law, case, extra=()):
+        """(scenario path, overrides, law, case) of one run in this cell, ``extra`` overrides
+        last."""
         name, manoeuvre, _ = MANOEUVRES[self.manoeuvre]
         road = ('road.type=flat',) if self.road == 'flat' else (
             *ROADS[self.road[0]], f'road.iso8608.seed={self.road[1:]}')
-        overrides = (*CARS[self.car][0], *manoeuvre, *road, *FRICTION[self.friction])
+        overrides = (*CARS[self.car][0], *manoeuvre, *road, *FRICTION[self.friction], *extra)
         return scenarios / f'{name}.yaml', overrides, law, case
 
     @property
@@ -87,14 +88,15 @@ class Cell:
 
 def cells(manoeuvres=tuple(MANOEUVRES), cars=tuple(CARS), roads=tuple(ROADS), seeds=5,
           friction=tuple(FRICTION)):
-    """The study's cells: every combination, rough roads (``seeds`` of each) on ride cars only."""
+    """The study's cells: every combination, rough roads (``seeds`` of each) on ride cars only
+    (a car without a ride part runs on the flat road, when it is chosen)."""
     out = []
     for m, car, mu in itertools.product(manoeuvres, cars, friction):
         if CARS[car][1]:
             kinds = [r if r == 'flat' else f'{r}{s}' for r in roads
                      for s in ((None,) if r == 'flat' else range(1, seeds + 1))]
-        else:
-            kinds = ['flat']
+        else:       # its loads are static: a rough road changes nothing
+            kinds = ['flat'] if 'flat' in roads else []
         out += [Cell(m, car, road, mu) for road in kinds]
     return out
 
@@ -104,14 +106,16 @@ def fault_cases(cell, kinds=FAULT_KINDS):
     return [FaultCase(w, k, cell.onset) for k in kinds for w in hm.WHEELS]
 
 
-def study(scenarios, study_cells, law='rsmc', kinds=FAULT_KINDS, jobs=None, progress=None):
+def study(scenarios, study_cells, law='rsmc', kinds=FAULT_KINDS, jobs=None, progress=None,
+          overrides=()):
     """{cell: {'none': row, 'law': row, 'faults': [rows]}} of every cell: no yaw control and
-    ``law`` fault-free, ``law`` under each of :func:`fault_cases`."""
+    ``law`` fault-free, ``law`` under each of :func:`fault_cases`; ``overrides`` go into every
+    run after the cell's own."""
     work, where = [], []
     for cell in study_cells:
         for key, run_law, case in (('none', 'none', FaultCase()), ('law', law, FaultCase()),
                                    *(('faults', law, c) for c in fault_cases(cell, kinds))):
-            work.append(cell.job(scenarios, run_law, case))
+            work.append(cell.job(scenarios, run_law, case, tuple(overrides)))
             where.append((cell, key))
     out = {cell: {'none': None, 'law': None, 'faults': []} for cell in study_cells}
     for (cell, key), row in zip(where, run_cases(work, jobs, progress)):
@@ -213,7 +217,7 @@ def totals(summary, kinds=FAULT_KINDS):
     rows = [('false alarms, fault-free runs', _share(s.false_alarm_runs, s.cells), '0',
              s.false_alarm_runs <= t['false_alarms']),
             ('false alarms, faulty runs', _share(s.faulty_false_alarms, s.faulty), '0',
-             s.faulty_false_alarms == 0),
+             s.faulty_false_alarms == 0 if s.faulty else None),
             ('spins without yaw control', _share(s.spins_none, s.cells), '', None),
             ('spins under the law, fault-free', _share(s.spins_law, s.cells), '', None),
             ('spins the law causes', _share(s.spins_caused, s.cells), '0',
@@ -224,10 +228,10 @@ def totals(summary, kinds=FAULT_KINDS):
             ('beta over beta_max, law fault-free', _share(s.beta_over_law, s.cells), '', None),
             ('faults detected', _share(s.detected, s.faulty), '', None),
             ('faults isolated', _share(s.isolated, s.faulty), f">= {t['isolation']:.0%}",
-             s.faulty and s.isolated >= t['isolation'] * s.faulty),
+             s.isolated >= t['isolation'] * s.faulty if s.faulty else None),
             ('faulty runs within beta_max (of those fault-free within)',
              _share(s.beta_kept, s.beta_kept_of), f">= {t['beta_kept_share']:.0%}",
-             s.beta_kept_of and s.beta_kept >= t['beta_kept_share'] * s.beta_kept_of)]
+             s.beta_kept >= t['beta_kept_share'] * s.beta_kept_of if s.beta_kept_of else None)]
     for k in kinds:
         p50, p95 = s.delay_percentiles(k)
         bound = t['delay_s'].get(k)
