@@ -123,6 +123,12 @@ def play(recording, options, context=None):
             by_output = {out: pubs[name] for name, (out, _) in chosen.items()}
             if clock_pub is not None:
                 by_output[CLOCK_TOPIC] = clock_pub
+            if options.progress:
+                waits = ', '.join(map(absolute_topic, options.wait_for))
+                print(f'waiting for a subscriber on {waits} (--wait-for), then for every '
+                      'subscriber to match' if waits else
+                      f'waiting {options.delay:g} s (--delay) for the subscribers there are to be '
+                      'discovered and matched', file=sys.stderr, flush=True)
             _wait_for_subscribers(by_output, options)
             _wait_for_matches(node, [*pubs.values(), *filter(None, [clock_pub])], options)
             while True:
