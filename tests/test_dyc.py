@@ -183,6 +183,23 @@ def test_the_reliable_smc_keeps_side_slip_within_the_limit_after_the_outage_and_
     assert peaks['smc'] > beta_max > peaks['rsmc'], peaks
 
 
+def test_the_mu_split_outage_takes_the_wheels_brake_and_only_rsmc_keeps_the_car():
+    """The thesis' μ-split run with its rear-right outage: the thesis' actuator is the wheel's
+    brake too, so the scenario fails our driver's brake on that wheel with it (nothing at all
+    reaches the wheel from 1.5 s); plain SMC then spins the car and RSMC keeps it straight,
+    the thesis' picture. Without the brake's fault the locked wheel keeps its brake, and the
+    outage changes nothing either law could see."""
+    peaks = {}
+    for controller in ('smc', 'rsmc'):
+        s, snaps, fdd, _ = run('mu_split_40ms_outage', controller)
+        peaks[controller] = max(abs(hm.side_slip(snap.h)) for snap in snaps)
+        assert all(snap.torque[3] == 0.0 for snap in snaps if snap.t > 1.5005)
+        assert 'rr' in fdd.verdict.failed
+    assert peaks['smc'] > 1.0 and peaks['rsmc'] < 1e-3, peaks
+    _, snaps, _, _ = run('mu_split_40ms_outage', 'smc', 'faults=torque_rr:outage@1.5')
+    assert max(abs(hm.side_slip(snap.h)) for snap in snaps) < 1e-3
+
+
 def test_rsmc_takes_off_what_a_flagged_wheel_still_receives():
     """A wheel the FDD flags is commanded nothing, and the torque the FDD estimates it receives
     (û_n, e.g. a stuck actuator's) is taken off the healthy wheels: G_r·ΔT_r = −G_n·Δû_n."""
