@@ -8,9 +8,9 @@ import operator
 import numpy as np
 
 
-def rk4_step(f, x, h, *args):
-    """One classical fourth-order Runge–Kutta step of length ``h`` (s)."""
-    k1 = f(x, *args)
+def rk4_step(f, x, h, *args, k1=None):
+    """One classical fourth-order Runge–Kutta step of length ``h`` (s); ``k1``: f(x) if known."""
+    k1 = f(x, *args) if k1 is None else k1
     k2 = f(x + 0.5 * h * k1, *args)
     k3 = f(x + 0.5 * h * k2, *args)
     k4 = f(x + h * k3, *args)
@@ -30,10 +30,15 @@ def integrate(f, x, dt, substeps, *args, after_substep=None, held=None):
         raise ValueError(f'substeps = {substeps} must be >= 1')
     h = dt / substeps
     for _ in range(substeps):
-        hold = None if held is None else held(x, f(x, *args))
-        if hold is not None and hold.any():
-            x_next = rk4_step(lambda s, *a: np.where(hold, 0.0, f(s, *a)), x, h, *args)
-        else:
+        if held is None:
             x_next = rk4_step(f, x, h, *args)
+        else:
+            k1 = f(x, *args)
+            hold = held(x, k1)
+            if hold.any():
+                x_next = rk4_step(lambda s, *a: np.where(hold, 0.0, f(s, *a)), x, h, *args,
+                                  k1=np.where(hold, 0.0, k1))
+            else:
+                x_next = rk4_step(f, x, h, *args, k1=k1)
         x = x_next if after_substep is None else after_substep(x, x_next)
     return x

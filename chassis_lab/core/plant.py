@@ -19,8 +19,9 @@ the actuator values applied until then (those of step k−1, zero before the fir
 the steering angle the driver sets at t_k; the commands for step k are clipped at their limits,
 passed through the actuator faults, and held over [t_k, t_k+1), as are the steering angle and
 the friction under each wheel. The driver's brake is not a command: it goes through the
-brakes' own actuators (``brakes``: their limit, their faults ``brake_<wheel>``) and adds to each
-wheel's torque against the wheel's turning at t_k (``handling.friction_brake``).
+brakes' own actuators (``brakes``: their faults ``brake_<wheel>``; ``brake``, what they are
+asked for, is already within their limit) and adds to each wheel's torque against the wheel's
+turning at t_k (``handling.friction_brake``).
 
 Ride part: the exact discretisation, with the road read linearly between its step samples. With
 contact options (``RideOptions``), a step in which no contact force acts at either end is the

@@ -272,7 +272,7 @@ def build_plant(values, vehicle):
     # law and the FDD read
     brake = (min(values['driver.brake_torque'], values['driver.brake_limit']),
              round(values['driver.brake_start'] * 1e9))
-    timing.update(brake=brake, brakes=Actuators('brake', values['driver.brake_limit'], faults))
+    timing.update(brake=brake, brakes=Actuators('brake', math.inf, faults))
     if model == 'handling':
         return HandlingPlant(params=h, slip=slip_options(values), driver=driver, **timing)
     return FullPlant(model=ride_model(vehicle.ride, ride_options(values)),

@@ -38,22 +38,18 @@ class LeanNode(Node):
         super().__init__(*args, **kwargs)
         self._warned_at = {}
 
-    def now_and_then(self, key, period=1.0):
-        """True unless it was True for ``key`` less than ``period`` seconds (wall) ago.
+    def warn_now_and_then(self, key, text, period=1.0):
+        """Log ``text`` as a warning unless one under ``key`` was logged less than ``period``
+        seconds (wall) ago.
 
-        For log lines that can come with every message or tick. rclpy's
-        ``throttle_duration_sec`` looks up its caller's source line (``inspect``) before it
-        throttles, which costs milliseconds a call where a 1 kHz tick has one.
+        For warnings that can come with every message or tick. rclpy's ``throttle_duration_sec``
+        looks up its caller's source line (``inspect``) before it throttles: 2.7 ms a call on
+        this machine on a slow day, where a 1 kHz tick has 1 ms, so a plant whose commands time
+        out fell further behind for saying so.
         """
         now = time.monotonic()
-        if now - self._warned_at.get(key, -period) < period:
-            return False
-        self._warned_at[key] = now
-        return True
-
-    def warn_now_and_then(self, key, text, period=1.0):
-        """Log ``text`` as a warning, at most once a ``period`` under ``key`` (:meth:`now_and_then`)."""
-        if self.now_and_then(key, period):
+        if now - self._warned_at.get(key, -period) >= period:
+            self._warned_at[key] = now
             self.get_logger().warn(text)
 
     def create_publisher(self, *args, event_callbacks=None, **kwargs):
