@@ -9,8 +9,8 @@ law (``dyc.SlidingModeYawKernel``, SMC and RSMC); an observer when it is the FDD
 here is what that path does, in its order and with the same compiled pieces: the FDD takes
 snapshot k with the torque asked for over the step before, the laws command from snapshot k
 (RSMC with the FDD's verdict of the step before), the actuators' clipping and faults
-(``faults.Actuators.apply``), the driver's brake beside them, the plant's step (``plant_kernel``), then the driver and
-the friction at the new instant and snapshot k+1 written into the run's log. The numbers are the
+(``faults.Actuators.apply``), the driver's brake beside them, the plant's step
+(``plant_kernel``), then the driver and the friction at the new instant and snapshot k+1 written into the run's log. The numbers are the
 same to the bit (tested, scenario by scenario), and so are the laws' and the FDD's states at the
 end.
 

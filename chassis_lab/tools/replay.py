@@ -12,7 +12,7 @@ import time
 from .. import msgs_util as mu
 from ..bag.qos import offer_for
 from ..bag.topics import TopicFilter, absolute_topic
-from ..nodes.matching import ReaderGate
+from ..nodes.matching import LOOK_PERIOD, ReaderGate
 
 CLOCK_TOPIC = '/clock'
 
@@ -167,7 +167,7 @@ def _wait_for_matches(node, publishers, options):
     gate = ReaderGate(node, {pub: () for pub in publishers})
     deadline = time.monotonic() + options.wait_timeout
     while (missing := gate.missing()) and time.monotonic() < deadline:
-        time.sleep(0.02)
+        time.sleep(LOOK_PERIOD)
     if missing:
         print(f'warning: playing although, after {options.wait_timeout:g} s: '
               + '; '.join(missing), file=sys.stderr)
