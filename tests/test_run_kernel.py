@@ -198,7 +198,7 @@ def test_a_law_or_an_observer_without_a_compiled_form_takes_the_python_path():
     numpy_fdd = fdd.FddObserver(fdd.WheelFdd(observers['faults'].fdd.params))
     law = laws['torque']
     numpy_law = dyc.SlidingModeYaw(law.params, law.dynamics, law.reference, law.gains, law.limit,
-                                   law.reliable, law.friction_bound)
+                                   law.reliable, law.friction_bound, law.loads)
     for try_laws, try_observers in (({'torque': numpy_law}, observers),
                                     (laws, {'faults': numpy_fdd}),
                                     (laws, {'faults': observers['faults'], 'other': numpy_fdd})):

@@ -91,7 +91,7 @@ def _snapshots_and_verdicts(overrides=()):
 
 def _numpy_law(law):
     return dyc.SlidingModeYaw(law.params, law.dynamics, law.reference, law.gains, law.limit,
-                              law.reliable, law.friction_bound)
+                              law.reliable, law.friction_bound, law.loads)
 
 
 @pytest.mark.parametrize('overrides', [(), ('yaw_smc_node:reference.sigma_mode=lateral',
@@ -116,7 +116,8 @@ def test_the_compiled_fdd_gives_the_numpy_fdds_verdicts_to_rounding():
     monitor = observer.fdd
     assert isinstance(monitor, fdd.WheelFddKernel)
     numpy_fdd = fdd.FddObserver(fdd.WheelFdd(monitor.params, monitor.slip, monitor.dt,
-                                             monitor.settings, monitor.torque_limit))
+                                             monitor.settings, monitor.torque_limit,
+                                             monitor.loads))
     commands = {}
     for k, snap in enumerate(snaps):
         expected = numpy_fdd.update(snap, commands)
@@ -131,9 +132,9 @@ def test_the_compiled_fdd_gives_the_numpy_fdds_verdicts_to_rounding():
 
 
 @pytest.mark.parametrize('kinematics', ['thesis', 'corner'])
-def test_the_compiled_tyre_force_is_numpys_to_rounding(kinematics):
-    from dataclasses import replace
-    slip = replace(hm.THESIS_SLIP, kinematics=kinematics)
+@pytest.mark.parametrize('combined', ['pure', 'ellipse'])
+def test_the_compiled_tyre_force_is_numpys_to_rounding(kinematics, combined):
+    slip = hm.SlipOptions(kinematics=kinematics, combined=combined)
     monitor = fdd.WheelFddKernel(P, slip)
     rng = np.random.default_rng(3)
     out = np.empty(4)
@@ -142,9 +143,10 @@ def test_the_compiled_tyre_force_is_numpys_to_rounding(kinematics):
                                 v_x=rng.uniform(-2.0, 35.0), v_y=rng.normal(0.0, 1.0),
                                 yaw_rate=rng.normal(0.0, 0.5), steer=rng.normal(0.0, 0.1),
                                 mu=rng.uniform(0.2, 1.1, 4))
-        yk.fdd_tyre_force(monitor._fc, meas.omega, meas.v_x, meas.v_y, meas.yaw_rate, meas.steer,
-                          meas.mu, out)
-        np.testing.assert_allclose(out, monitor.tyre_force(meas), rtol=1e-13, atol=1e-9)
+        fz = rng.uniform(0.0, 2.0, 4) * hm.static_loads(P)
+        yk.fdd_tyre_force(monitor._hc, monitor._hw, meas.omega, meas.v_x, meas.v_y,
+                          meas.yaw_rate, meas.steer, meas.mu, fz, out)
+        np.testing.assert_allclose(out, monitor.tyre_force(meas, fz), rtol=1e-13, atol=1e-9)
 
 
 def test_a_closed_loop_run_of_the_numpy_parts_agrees_with_the_compiled_one():
@@ -159,7 +161,8 @@ def test_a_closed_loop_run_of_the_numpy_parts_agrees_with_the_compiled_one():
             monitor = observers['faults'].fdd
             laws['torque'] = _numpy_law(laws['torque'])
             observers['faults'] = fdd.FddObserver(fdd.WheelFdd(
-                monitor.params, monitor.slip, monitor.dt, monitor.settings, monitor.torque_limit))
+                monitor.params, monitor.slip, monitor.dt, monitor.settings, monitor.torque_limit,
+                monitor.loads))
         log = simulate.run(plant, laws, observers=observers)
         runs.append((log.column('h'), log.column('torque'), observers['faults'].verdict.since))
     (h, torque, since), (h_np, torque_np, since_np) = runs

@@ -196,7 +196,7 @@ class ObserverSpec:
     build: object     #: build(validated node values, Vehicle) -> observer with .update(snapshot, commands)
 
 
-FDD_PARAMS_NODE = (VEHICLE_PARAM, TORQUE_LIMIT_PARAM, *hm.MODEL_SLIP_PARAMS, *fdd.FDD_PARAMS,
+FDD_PARAMS_NODE = (VEHICLE_PARAM, TORQUE_LIMIT_PARAM, *hm.MODEL_PARAMS, *fdd.FDD_PARAMS,
                    NEWEST_STATE_PARAM,
                    RECORDERS_PARAM,
                    Param('command_wait', True, 'lockstep: answer state k only with the torque '

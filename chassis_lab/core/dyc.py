@@ -17,16 +17,20 @@ snapshot to four wheel torques, N·m, drive positive).
   stuck actuator); the healthy ones carry the whole control:
   T_r = −G_r⁺ [φ + G_n û_n − γ̈_d + c·ė + (ρ + η)·sat(s/Φ)]. Plain SMC keeps using all four.
 
-The controller's model is the handling model with the static normal loads of its vehicle (what
-a controller can know without load sensors), the road friction of the state (known, as in the
-thesis) and the slips of ``model.kinematics`` and ``model.combined_slip`` (the thesis' by
-default); a full car's load transfer is a model error the gain ρ must cover.
+The controller's model is the handling model of its vehicle with the normal loads of
+``model.loads`` (``loads.load_model``: by default static plus the steady load transfer of the
+accelerations measured from the velocities of this state and the one before; static on a car
+without ride and coupling data, whose handling plant has static loads), the road friction of the
+state (known, as in the thesis) and the slips of ``model.kinematics`` and
+``model.combined_slip`` (the thesis' by default); what the estimate misses (the roll and pitch
+transients, a rough road, an active suspension's moves) is a model error the gain ρ must cover.
 """
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import handling as hm
+from .loads import LoadModel, accelerations, estimated_loads, load_model
 from .params import Param
 from .ride import GRAVITY
 from . import yaw_kernel as yk
@@ -99,7 +103,7 @@ class SlidingModeYaw:
     inputs = ('faults',)     #: the FDD's verdict of the previous step (simulate.run, the node)
 
     def __init__(self, params, dynamics, reference, gains, limit, reliable=False,
-                 friction_bound=0.0):
+                 friction_bound=0.0, loads=None):
         self.params = params
         self.dynamics = dynamics
         self.reference = reference
@@ -107,12 +111,12 @@ class SlidingModeYaw:
         self.limit = float(limit)
         self.reliable = reliable
         self.friction_bound = float(friction_bound)
-        self.static = hm.static_loads(params)
+        self.loads = loads or LoadModel(static=hm.static_loads(params), gain=np.zeros((4, 2)))
         self.reset()
 
     def reset(self):
         self.saturated = 0
-        self.last = None          #: (stamp, steering angle) of the previous state
+        self.last = None          #: (stamp, steering angle, v_x, v_y) of the previous state
         self.reference.reset()
         self.report = {}          #: what the last command was made of (for dyc/yaw_moment)
 
@@ -122,10 +126,16 @@ class SlidingModeYaw:
         if self.last is not None and snapshot.stamp_ns <= self.last[0]:
             self.reset()
         h, steer = snapshot.h, snapshot.steer
-        rate = 0.0 if self.last is None else (steer - self.last[1]) / ((snapshot.stamp_ns - self.last[0]) * 1e-9)
-        self.last = (snapshot.stamp_ns, steer)
+        last = self.last or (snapshot.stamp_ns - 1_000_000_000, steer, h[hm.VX], h[hm.VY])
+        step = (snapshot.stamp_ns - last[0]) * 1e-9
+        rate = (steer - last[1]) / step
+        fz = np.empty(4)
+        estimated_loads(self.loads.static, self.loads.gain,
+                        *accelerations(last[2], last[3], h[hm.VX], h[hm.VY], h[hm.YAW_RATE], step),
+                        fz)
+        self.last = (snapshot.stamp_ns, steer, h[hm.VX], h[hm.VY])
         gamma_d, gamma_d_dot, gamma_d_ddot = self._reference(snapshot)
-        gamma_dot, phi, G = self.dynamics.yaw_terms(h, steer, rate, self.static, snapshot.mu)
+        gamma_dot, phi, G = self.dynamics.yaw_terms(h, steer, rate, fz, snapshot.mu)
         g = self.gains
         e = h[hm.YAW_RATE] - gamma_d
         e_dot = gamma_dot - gamma_d_dot
@@ -166,14 +176,16 @@ class SlidingModeYawKernel(SlidingModeYaw):
     and the reference one with ``kernel_constants()`` (:func:`build_yaw_law` checks)."""
 
     def __init__(self, params, dynamics, reference, gains, limit, reliable=False,
-                 friction_bound=0.0):
+                 friction_bound=0.0, loads=None):
         self._ls, self._rs = np.zeros(yk.N_LAW), np.zeros(yk.N_REFERENCE)
         self._out, self._G = np.zeros(yk.N_OUT), np.zeros(4)
         self._inputs = (np.zeros(hm.N_STATE), np.zeros(4), np.zeros(4), np.zeros(4))
         self._rc = reference.kernel_constants()
+        super().__init__(params, dynamics, reference, gains, limit, reliable, friction_bound,
+                         loads)
         self._lc = np.array([gains.c, gains.phi, gains.rho + gains.eta, limit, float(reliable),
-                             friction_bound, *hm.static_loads(params)], dtype=float)
-        super().__init__(params, dynamics, reference, gains, limit, reliable, friction_bound)
+                             friction_bound, *self.loads.static, *self.loads.gain.ravel()],
+                            dtype=float)
         # numba loads (or compiles) the kernel now, not at a real-time run's first state
         idle = np.zeros(4)
         yk.smc_command(self._ls.copy(), self._lc, self._rs.copy(), self._rc,
@@ -236,7 +248,7 @@ def yaw_params(vehicle_param, torque_limit_param, beta_max_param, reference_para
               choices=YAW_LAWS),
         torque_limit_param,
         beta_max_param,
-        *hm.MODEL_SLIP_PARAMS,
+        *hm.MODEL_PARAMS,
         Param('smc.eta', 10.0, 'reaching gain η (the thesis\')', 'rad/s³', 0.0, 1e6, lo_open=True),
         Param('smc.c', 1.0, 'sliding surface s = de/dt + c e (the thesis\')', '1/s', 0.0, 1e3,
               lo_open=True),
@@ -270,4 +282,5 @@ def build_yaw_law(values, vehicle, dt=1e-3):
     compiled = getattr(dynamics, 'compiled', False) and reference.kernel_constants() is not None
     law = SlidingModeYawKernel if compiled else SlidingModeYaw
     return law(p, dynamics, reference, gains, values['torque_limit'],
-               reliable=values['law'] == 'rsmc', friction_bound=values['reference.friction_bound'])
+               reliable=values['law'] == 'rsmc', friction_bound=values['reference.friction_bound'],
+               loads=load_model(vehicle, values['model.loads']))

@@ -6,9 +6,12 @@ plus (beyond the thesis) an estimate of each actuator's remaining effectiveness 
 
 What the FDD sees (:func:`measurements`): the wheel speeds ω, v_x, v_y, the yaw rate, the
 steering angle and the road friction μ (known, as in the thesis), and nothing else of the plant.
-f̂_x is the tyre model (``handling.tyre_state``) at the measured state on the STATIC normal loads
-(``handling.static_loads``); T is the torque COMMANDED for the step, never the applied one (the
-plant's ``torque`` and ``tyre_load`` are not read).
+f̂_x is the tyre model (``handling.tyre_state``, the slips of ``model.*``) at the measured state
+on the ESTIMATED normal loads of ``model.loads`` (``loads.load_model``: the static loads plus the
+steady load transfer of the accelerations measured from this measurement's velocities and the
+previous one's; the static loads alone on a car without ride and coupling data); T is the
+torque COMMANDED for the step, never the applied one (the plant's ``torque`` and ``tyre_load``
+are not read).
 
 Discretisation (exact for the hold assumptions): over a step [t_k, t_k+1) of length h, T_k is
 held (as the plant holds it), f̂_x is held at the mean of its values at the two measured ends,
@@ -22,8 +25,9 @@ equation error e_k. A brake cannot turn a wheel backwards (the plant holds a bra
 no equation error. Where the actuator delivers T_d instead of T_k and f̂_x is the plant's force,
 e_k = (T_d − T_k)/I_w exactly, so r = c_d − c with c (rad/s) the same filter of T_k/I_w: an
 outage gives r = −c, an actuator at effectiveness ε gives r = (ε − 1) c. Where the loads are not
-the static ones (a full car: load transfer, a rough road), f̂_x is wrong and a healthy actuator
-looks like one of a different effectiveness; the band below allows for that.
+the estimated ones (a full car's roll and pitch transients, a rough road, an active suspension
+moving the roll moment between the axles), f̂_x is wrong and a healthy actuator looks like one of
+a different effectiveness; the band below allows for that.
 
 Alarm rule: the residual must stay inside a band around 0 set by the command's own scale c,
 
@@ -69,7 +73,8 @@ actuators' known limit, plus the driver's brake, which acts on its own path besi
 (:func:`demand`). The brake is taken as −torque, against a wheel turning forwards: the FDD is for
 a car driving forwards. :class:`FddObserver` (:func:`build_fdd`) does this for a run.
 
-Tuning (:data:`FDD_PARAMS`), from the fault-free runs of the dry and snow lane changes, the
+Tuning (:data:`FDD_PARAMS`), made on the static loads (before the load estimate), from the
+fault-free runs of the dry and snow lane changes, the
 μ-split braking, ISO 3888-1, the J-turn and the full car's ISO 3888-1 on a class C road, each
 with no torque and with a stand-in yaw damper (T = clip(±1000 N·m·s × γ, ±400 N·m) + 30 N·m):
 on the handling model (static loads, so f̂_x is the plant's force) max |r| ≤ 0.015 rad/s (the
@@ -94,9 +99,9 @@ import math
 import numpy as np
 
 from . import handling as hm
-from . import tyre
 from . import yaw_kernel as yk
 from .jit import enabled
+from .loads import LoadModel, accelerations, estimated_loads, load_model
 from .params import Param, validate
 
 #: what the FDD reads of a plant snapshot (see :func:`measurements`)
@@ -203,15 +208,13 @@ class WheelFdd:
     """
 
     def __init__(self, params, slip=hm.THESIS_SLIP, dt=1e-3, settings=FddSettings(),
-                 torque_limit=math.inf):
+                 torque_limit=math.inf, loads=None):
         self.params = params
         self.slip = slip
         self.dt = float(dt)
         self.settings = settings
         self.torque_limit = float(torque_limit)
-        self.static = hm.static_loads(params)
-        self._longitudinal = tyre.THESIS_LONGITUDINAL.coefficients(self.static)
-        self._positions = hm.wheel_positions(params)
+        self.loads = loads or LoadModel(static=hm.static_loads(params), gain=np.zeros((4, 2)))
         self.reset()
 
     def reset(self):
@@ -228,32 +231,24 @@ class WheelFdd:
         self._delivered = np.zeros(4)
         self.verdict = self._verdict(0)
 
-    def tyre_force(self, meas):
-        """f̂_x (4, N): ``handling.tyre_state(...).fx`` at the measured state on the static loads.
+    def normal_loads(self, meas, prev=None):
+        """The loads (4, N) the model takes at ``meas``: :func:`loads.estimated_loads` of the
+        accelerations since the measurement ``prev`` (None: the first one, Δv = 0)."""
+        prev = prev or meas
+        h = (meas.stamp_ns - prev.stamp_ns) * 1e-9 or 1.0
+        a_x, a_y = accelerations(prev.v_x, prev.v_y, meas.v_x, meas.v_y, meas.yaw_rate, h)
+        out = np.empty(4)
+        estimated_loads(self.loads.static, self.loads.gain, a_x, a_y, out)
+        return out
 
-        For pure slip (the thesis') F_x depends on the slip ratio alone, so it is computed here
-        by the same operations with the Magic Formula coefficients of the static loads worked
-        out once (the same numbers, tested, several times faster); combined slip goes
-        through ``tyre_state``.
-        """
-        p, opts = self.params, self.slip
-        if opts.combined != 'pure':
-            x = np.zeros(hm.N_STATE)
-            x[hm.VX], x[hm.VY], x[hm.YAW_RATE] = meas.v_x, meas.v_y, meas.yaw_rate
-            x[hm.OMEGA] = meas.omega
-            return hm.tyre_state(x, meas.steer, self.static, meas.mu, p, opts).fx
-        if opts.kinematics == 'thesis':
-            rolling = np.full(4, math.copysign(math.hypot(meas.v_x, meas.v_y), meas.v_x))
-        else:   # each wheel's velocity along its heading
-            pos_x, pos_y = self._positions
-            delta = np.array([meas.steer, meas.steer, 0.0, 0.0])
-            rolling = ((meas.v_x - pos_y * meas.yaw_rate) * np.cos(delta)
-                       + (meas.v_y + pos_x * meas.yaw_rate) * np.sin(delta))
-        kappa = tyre.slip_ratio(np.maximum(meas.omega, 0.0), rolling, p.R_w, opts.speed_floor)
-        B, C, D, E = self._longitudinal
-        Bs = B * kappa
-        phi = Bs - E * (Bs - np.arctan(Bs))
-        return meas.mu * D * np.sin(C * np.arctan(phi))
+    def tyre_force(self, meas, fz=None):
+        """f̂_x (4, N): ``handling.tyre_state(...).fx`` at the measured state on the loads ``fz``
+        (None: the static ones)."""
+        x = np.zeros(hm.N_STATE)
+        x[hm.VX], x[hm.VY], x[hm.YAW_RATE] = meas.v_x, meas.v_y, meas.yaw_rate
+        x[hm.OMEGA] = meas.omega
+        fz = self.loads.static if fz is None else fz
+        return hm.tyre_state(x, meas.steer, fz, meas.mu, self.params, self.slip).fx
 
     def band(self, scale):
         """(lower, upper) bounds of a healthy residual for the command scale c (rad/s)."""
@@ -272,9 +267,9 @@ class WheelFdd:
         """The :class:`Verdict` at ``meas``, given the torque commanded (4, N·m) over the step
         that ended there (ignored at the first measurement; None allowed there). A measurement
         not later than the previous one starts afresh (a restarted plant)."""
-        f_hat = self.tyre_force(meas)
         if self._last is not None and meas.stamp_ns <= self._last[0].stamp_ns:
             self.reset()
+        f_hat = self.tyre_force(meas, self.normal_loads(meas, self._last and self._last[0]))
         if self._last is None:
             self._last = (meas, f_hat)
             self.verdict = self._verdict(meas.stamp_ns)
@@ -333,25 +328,27 @@ class WheelFdd:
 class WheelFddKernel(WheelFdd):
     """:class:`WheelFdd` with each update one compiled call (``yaw_kernel.fdd_update``: its
     numbers to rounding, the same on every CPU), which the compiled offline run also takes
-    whole. Pure slip only (:func:`build_fdd` checks); its state is one array."""
+    whole; its state is one array, its tyre the compiled handling model's
+    (``handling_kernel``)."""
 
     def __init__(self, params, slip=hm.THESIS_SLIP, dt=1e-3, settings=FddSettings(),
-                 torque_limit=math.inf):
-        self._fs, self._f_hat = np.zeros(yk.N_FDD), np.zeros(4)
+                 torque_limit=math.inf, loads=None):
+        from .handling_kernel import HandlingKernel
+        self._fs, self._f_hat = np.zeros(yk.N_FDD), np.zeros(8)
         self._inputs = (np.zeros(4), np.zeros(4), np.zeros(4))
-        super().__init__(params, slip, dt, settings, torque_limit)
+        super().__init__(params, slip, dt, settings, torque_limit, loads)
         s = settings
-        B, C, D, E = (np.broadcast_to(c, (4,)) for c in self._longitudinal)
         self._fc = np.array([s.gain, s.threshold, s.band_low, s.band_high,
                              round(s.persistence * 1e9), s.window, s.min_torque, s.min_time,
-                             self.torque_limit, params.R_w, params.I_w, slip.speed_floor,
-                             0.0 if slip.kinematics == 'thesis' else 1.0, *self._positions[0],
-                             *self._positions[1], *B, *C, *D, *E], dtype=float)
+                             self.torque_limit, params.R_w, params.I_w, *self.loads.static,
+                             *self.loads.gain.ravel()], dtype=float)
+        tyres = HandlingKernel(params, slip, dt)
+        self._hc, self._hw = tyres._c, tyres._w
         # numba loads (or compiles) the kernel now, not at a real-time run's first state
         scratch, omega, v = self._fs.copy(), np.full(4, 60.0), 20.0
         for stamp in (0.0, 1e6):
-            yk.fdd_update(scratch, self._fc, stamp, omega, v, 0.0, 0.0, 0.0, np.ones(4),
-                          np.zeros(4), np.zeros(4))
+            yk.fdd_update(scratch, self._fc, self._hc, self._hw.copy(), stamp, omega, v, 0.0,
+                          0.0, 0.0, np.ones(4), np.zeros(4), np.zeros(8))
 
     def reset(self):
         fs = self._fs
@@ -367,7 +364,8 @@ class WheelFddKernel(WheelFdd):
         omega[:], mu[:] = meas.omega, meas.mu
         if commanded_torque is not None:
             torque[:] = commanded_torque
-        yk.fdd_update(fs, self._fc, float(meas.stamp_ns), omega, float(meas.v_x),
+        yk.fdd_update(fs, self._fc, self._hc, self._hw, float(meas.stamp_ns), omega,
+                      float(meas.v_x),
                       float(meas.v_y), float(meas.yaw_rate), float(meas.steer), mu, torque,
                       self._f_hat)
         self.verdict = self._verdict(meas.stamp_ns)
@@ -384,8 +382,8 @@ class WheelFddKernel(WheelFdd):
             fs[yk.F_SUMS:yk.F_SUMS + 12].reshape(3, 4), part(yk.F_DELIVERED))
 
     def kernel_form(self):
-        """(state, constants) for the compiled run."""
-        return self._fs, self._fc
+        """(state, constants, tyre constants, tyre work) for the compiled run."""
+        return self._fs, self._fc, self._hc, self._hw
 
 
 def diagnose(fdd, snapshots, demands):
@@ -419,7 +417,7 @@ class FddObserver:
         return self.fdd.verdict
 
     def kernel_form(self):
-        """The FDD's (state, constants) for the compiled run, or None without a compiled FDD."""
+        """The FDD's arrays for the compiled run, or None without a compiled FDD."""
         form = getattr(self.fdd, 'kernel_form', None)
         return None if form is None else form()
 
@@ -440,13 +438,13 @@ class FddObserver:
 
 def build_fdd(values, vehicle, dt=1e-3):
     """The :class:`FddObserver` of validated FDD node values (``fdd.*``, ``torque_limit``) for a
-    :class:`~chassis_lab.core.vehicle.Vehicle`'s handling model on its static loads, with the
-    slips of ``model.*`` (``handling.MODEL_SLIP_PARAMS``, the thesis' by default)."""
+    :class:`~chassis_lab.core.vehicle.Vehicle`'s handling model, with the slips and loads of
+    ``model.*`` (``handling.MODEL_PARAMS``)."""
     vehicle.require('handling')
-    slip = hm.model_slip(values)
-    cls = WheelFddKernel if enabled() and slip.combined == 'pure' else WheelFdd
-    monitor = cls(vehicle.handling, slip, dt, FddSettings.from_values(values),
-                  values.get('torque_limit', math.inf))
+    cls = WheelFddKernel if enabled() else WheelFdd
+    monitor = cls(vehicle.handling, hm.model_slip(values), dt, FddSettings.from_values(values),
+                  values.get('torque_limit', math.inf),
+                  load_model(vehicle, values.get('model.loads', 'transfer')))
     return FddObserver(monitor)
 
 

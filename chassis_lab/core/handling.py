@@ -121,18 +121,25 @@ class SlipOptions:
 
 THESIS_SLIP = SlipOptions()
 
-#: the slips of a controller's own model (yaw_smc_node, fdd_node), the thesis' by default
-MODEL_SLIP_PARAMS = (
+#: the normal loads a controller's model may take (``loads.load_model``)
+LOADS = ('transfer', 'static')
+
+#: a controller's own model of the car (yaw_smc_node, fdd_node): slips (the thesis' by default)
+#: and normal loads
+MODEL_PARAMS = (
     Param('model.kinematics', 'thesis', "slips of the controller's model: 'thesis' (the CG "
           "speed in every slip ratio) or 'corner' (each wheel's own velocity, from the measured "
           "yaw rate and the car's geometry)", choices=KINEMATICS),
     Param('model.combined_slip', 'pure', "the controller's tyre: 'pure' slip (the thesis') or "
           "'ellipse' (a braking tyre loses cornering force)", choices=tyre.COMBINED),
+    Param('model.loads', 'transfer', "normal loads of the controller's model: 'transfer' (static "
+          "plus the steady load transfer of the accelerations measured from the velocities; a "
+          "car without ride and coupling data has none) or 'static'", choices=LOADS),
 )
 
 
 def model_slip(values):
-    """The :class:`SlipOptions` of a controller's validated values (:data:`MODEL_SLIP_PARAMS`)."""
+    """The :class:`SlipOptions` of a controller's validated values (:data:`MODEL_PARAMS`)."""
     return SlipOptions(kinematics=values.get('model.kinematics', 'thesis'),
                        combined=values.get('model.combined_slip', 'pure'))
 

@@ -213,6 +213,15 @@ def _floats(a):
     return np.ascontiguousarray(a, dtype=float)
 
 
+def coupling_matrix(model):
+    """(2·N_DOF, 6) input matrix of the coupling inputs (roll moment, pitch moment, upward force
+    on each wheel) in the ride model's state equation."""
+    E = np.zeros((N_DOF, 6))
+    E[ROLL, 0] = E[PITCH, 1] = 1.0
+    E[3:7, 2:6] = np.eye(4)
+    return np.vstack([np.zeros((N_DOF, 6)), np.linalg.solve(model.M, E)])
+
+
 class RideDynamics:
     """One step of the ride model: exact linear step, contact sub-steps, coupling inputs.
 
@@ -224,7 +233,7 @@ class RideDynamics:
         self.model = model
         self.road = road
         self.discrete = discretize(model.A, model.B, model.F, dt)
-        self.coupling = discretize(model.A, self._coupling_matrix(), model.F, dt).Gu if coupled else None
+        self.coupling = discretize(model.A, coupling_matrix(model), model.F, dt).Gu if coupled else None
         d = self.discrete
         #: [Φ Γ_u Γ_0 Γ_1 Γ_c] side by side, for the compiled linear step (kernels.linear_step)
         self.linear_matrix = np.hstack([d.Phi, d.Gu, d.G0, d.G1,
@@ -238,7 +247,7 @@ class RideDynamics:
             self._sub = discretize(model.A, model.B, model.F, dt / n)
             # a force f held on a wheel acts as a road height f / k_t held under it
             self._sub_wheel = (self._sub.G0 + self._sub.G1) / model.params.k_t
-            self._sub_coupling = (discretize(model.A, self._coupling_matrix(), model.F, dt / n).Gu
+            self._sub_coupling = (discretize(model.A, coupling_matrix(model), model.F, dt / n).Gu
                                   if coupled else None)
             self._sub_fractions = np.arange(n + 1) / n
             p, o = model.params, model.options
@@ -251,12 +260,6 @@ class RideDynamics:
                 self._sub_coupling if coupled else np.zeros((2 * N_DOF, 6)), self._sub_wheel,
                 model.G))
             self._no_coupling = np.zeros(0)
-
-    def _coupling_matrix(self):
-        E = np.zeros((N_DOF, 6))
-        E[ROLL, 0] = E[PITCH, 1] = 1.0
-        E[3:7, 2:6] = np.eye(4)
-        return np.vstack([np.zeros((N_DOF, 6)), np.linalg.solve(self.model.M, E)])
 
     def step(self, x, u, w0, w1, s0, s1, coupling=None):
         """x at the step's end, from x at its start, force u, the road w0, w1 at its ends (at

@@ -97,8 +97,8 @@ def _friction(distance, wheelbase, base, patches, mu):
 
 #: the FDD's work array in the compiled run: f̂_x scratch, what was asked of the actuators over
 #: the step before (carried from one stretch of steps to the next), the verdict the law reads
-W_F_HAT, W_DEMAND, W_ALARM, W_DELIVERED = 0, 4, 8, 12
-N_FDD_WORK = 16
+W_F_HAT, W_DEMAND, W_ALARM, W_DELIVERED = 0, 8, 12, 16
+N_FDD_WORK = 20
 
 
 def yaw_arrays(form):
@@ -113,8 +113,8 @@ def yaw_arrays(form):
 def fdd_arrays(form):
     """``run_steps``' ``fdd`` argument of the FDD's ``kernel_form()`` (None: no FDD), with a
     fresh work array."""
-    fs, fc = form or (np.zeros(0), np.zeros(0))
-    return fs, fc, np.zeros(N_FDD_WORK)
+    fs, fc, hc, hw = form or (np.zeros(0), np.zeros(0), np.zeros(0), np.zeros((0, 0)))
+    return fs, fc, hc, hw, np.zeros(N_FDD_WORK)
 
 
 @jit
@@ -124,14 +124,14 @@ def _yaw_and_fdd(yaw, use_fdd, fdd, k, stamp, h, steer, mu, brake_now, torque_cm
     actuators over the step before (``FddObserver.update``), the law reading the FDD's verdict
     of that step before, as ``simulate.run`` gives it."""
     ls, lc, rs, rcr, yc, yw, G, out = yaw
-    fs, fc, work = fdd
+    fs, fc, hc, hw, work = fdd
     verdict, fdd_demand = work[W_ALARM:W_ALARM + 8], work[W_DEMAND:W_DEMAND + 4]
     if use_fdd:
         for c in range(4):
             verdict[c] = fs[yk.F_ALARM + c]
             verdict[4 + c] = fs[yk.F_DELIVERED + c]
-        yk.fdd_update(fs, fc, stamp, h[3:7], h[0], h[1], h[2], steer, mu, fdd_demand,
-                      work[W_F_HAT:W_F_HAT + 4])
+        yk.fdd_update(fs, fc, hc, hw, stamp, h[3:7], h[0], h[1], h[2], steer, mu, fdd_demand,
+                      work[W_F_HAT:W_F_HAT + 8])
     at_limit = 0
     if ls.shape[0] == 0:
         for c in range(4):

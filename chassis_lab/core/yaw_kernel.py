@@ -15,8 +15,9 @@ import math
 import numpy as np
 
 from . import handling as hm
-from .handling_kernel import _yaw_terms
+from .handling_kernel import MOVED_ANY, W_FX, _tyre_coefficients, _wheel_forces, _yaw_terms
 from .jit import jit
+from .loads import accelerations, estimated_loads
 from .kernels import signed_speed
 from .ride import GRAVITY
 
@@ -127,12 +128,14 @@ def reference_update(rs, rc, t, delta, v, beta, yaw_rate):
 
 # --- the sliding-mode law -----------------------------------------------------------------------
 
-#: law state: whether a state came before, its stamp (ns) and steering angle (rad)
-L_STARTED, L_STAMP, L_STEER = range(3)
-N_LAW = 3
+#: law state: whether a state came before, its stamp (ns), steering angle (rad), v_x and v_y
+#: (m/s)
+L_STARTED, L_STAMP, L_STEER, L_VX, L_VY = range(5)
+N_LAW = 5
 #: law constants: c, Φ, ρ + η, torque limit, reliable (1.0) or not, friction bound, then the
-#: static loads (4)
+#: load model's static loads (4) and gain (4 × 2, row by row)
 LC_C, LC_PHI, LC_GAIN, LC_LIMIT, LC_RELIABLE, LC_FRICTION_BOUND, LC_STATIC = range(7)
+LC_LOAD_GAIN = LC_STATIC + 4
 #: what a command reports: torques (4), then γ_d, s, e, φ, wheels at the limit; G comes apart
 (O_TORQUE, O_REFERENCE, O_SLIDING, O_ERROR, O_PHI, O_AT_LIMIT) = (0, 4, 5, 6, 7, 8)
 N_OUT = 9
@@ -177,10 +180,16 @@ def smc_command(ls, lc, rs, rc, h, steer, stamp_ns, mu, brake, alarm, delivered,
     ``delivered`` the FDD's verdict of the previous step, read when ``use_faults`` and the law
     is reliable; ``c``, ``w`` the law's handling kernel's. Writes :data:`O_TORQUE`… into
     ``out``, G into ``G``; advances ``ls`` and the reference's ``rs``."""
-    rate = 0.0
+    rate, step, prev_vx, prev_vy = 0.0, 1.0, h[_VX], h[_VY]
     if ls[L_STARTED] != 0.0:
-        rate = (steer - ls[L_STEER]) / ((stamp_ns - ls[L_STAMP]) * 1e-9)
-    ls[L_STARTED], ls[L_STAMP], ls[L_STEER] = 1.0, stamp_ns, steer
+        step = (stamp_ns - ls[L_STAMP]) * 1e-9
+        rate = (steer - ls[L_STEER]) / step
+        prev_vx, prev_vy = ls[L_VX], ls[L_VY]
+    a_x, a_y = accelerations(prev_vx, prev_vy, h[_VX], h[_VY], h[_R], step)
+    fz = np.empty(4)
+    estimated_loads(lc[LC_STATIC:LC_STATIC + 4],
+                    lc[LC_LOAD_GAIN:LC_LOAD_GAIN + 8].reshape((4, 2)), a_x, a_y, fz)
+    ls[L_STARTED], ls[L_STAMP], ls[L_STEER], ls[L_VX], ls[L_VY] = 1.0, stamp_ns, steer, h[_VX], h[_VY]
     v = h[_VX]
     gamma_d, gamma_d_dot, gamma_d_ddot, _, _, _ = reference_update(
         rs, rc, stamp_ns * 1e-9, steer, v, math.atan2(h[_VY], h[_VX]), h[_R])
@@ -190,7 +199,7 @@ def smc_command(ls, lc, rs, rc, h, steer, stamp_ns, mu, brake, alarm, delivered,
         cap = bound * mean_mu * GRAVITY / max(v, 1.0)
         if abs(gamma_d) > cap:
             gamma_d, gamma_d_dot, gamma_d_ddot = math.copysign(cap, gamma_d), 0.0, 0.0
-    gamma_dot, phi = _yaw_terms(h, steer, rate, lc[LC_STATIC:LC_STATIC + 4], mu, c, w, G)
+    gamma_dot, phi = _yaw_terms(h, steer, rate, fz, mu, c, w, G)
     e = h[_R] - gamma_d
     e_dot = gamma_dot - gamma_d_dot
     s = e_dot + lc[LC_C] * e
@@ -220,48 +229,57 @@ def smc_command(ls, lc, rs, rc, h, steer, stamp_ns, mu, brake, alarm, delivered,
 
 #: FDD state: started, last stamp (ns), last ω (4) and f̂_x (4), residual r, scale c, alarm
 #: (1.0/0.0), the stamp it alarmed at (−1: none), the first stamp outside the band (−1: inside),
-#: the forgotten sums [0] Σh, ΣT², ΣT T̂ then [1] the same (3 × 4 each), delivered (4)
+#: the forgotten sums [0] Σh, ΣT², ΣT T̂ then [1] the same (3 × 4 each), delivered (4), the last
+#: v_x and v_y
 F_STARTED, F_STAMP = 0, 1
 F_OMEGA, F_FHAT, F_RESIDUAL, F_SCALE, F_ALARM, F_SINCE, F_ONSET = 2, 6, 10, 14, 18, 22, 26
-F_SUMS, F_DELIVERED = 30, 54
-N_FDD = 58
+F_SUMS, F_DELIVERED, F_VX, F_VY = 30, 54, 58, 59
+N_FDD = 60
 #: FDD constants: a, J, ε_lo, ε_hi, persistence (ns), window (s), min torque, min time, torque
-#: limit, R_w, I_w, the slip's speed floor, kinematics (0 thesis, 1 each wheel's heading), the
-#: wheels' x and y positions (4 each), the static loads' B, C, D, E (4 each)
+#: limit, R_w, I_w, then the load model's static loads (4) and gain (4 × 2, row by row)
 (FC_GAIN, FC_THRESHOLD, FC_BAND_LOW, FC_BAND_HIGH, FC_PERSISTENCE, FC_WINDOW, FC_MIN_TORQUE,
- FC_MIN_TIME, FC_LIMIT, FC_R_W, FC_I_W, FC_SPEED_FLOOR, FC_KINEMATICS) = range(13)
-FC_POS_X, FC_POS_Y, FC_B, FC_C, FC_D, FC_E = 13, 17, 21, 25, 29, 33
-N_FDD_CONSTANTS = 37
+ FC_MIN_TIME, FC_LIMIT, FC_R_W, FC_I_W) = range(11)
+FC_STATIC, FC_LOAD_GAIN = 11, 15
+N_FDD_CONSTANTS = 23
 
 
 @jit
-def fdd_tyre_force(fc, omega, v_x, v_y, yaw_rate, steer, mu, out):
-    """``WheelFdd.tyre_force`` for pure slip into ``out``."""
-    R_w, floor = fc[FC_R_W], fc[FC_SPEED_FLOOR]
-    thesis = signed_speed(v_x, v_y)
+def fdd_normal_loads(fs, fc, stamp_ns, v_x, v_y, yaw_rate, out):
+    """``WheelFdd.normal_loads`` into ``out``, the previous measurement's in ``fs``."""
+    if fs[F_STARTED] == 0.0:
+        prev_vx, prev_vy, h = v_x, v_y, 1.0
+    else:
+        prev_vx, prev_vy, h = fs[F_VX], fs[F_VY], (stamp_ns - fs[F_STAMP]) * 1e-9
+    a_x, a_y = accelerations(prev_vx, prev_vy, v_x, v_y, yaw_rate, h)
+    estimated_loads(fc[FC_STATIC:FC_STATIC + 4], fc[FC_LOAD_GAIN:FC_LOAD_GAIN + 8].reshape((4, 2)),
+                    a_x, a_y, out)
+
+
+@jit
+def fdd_tyre_force(hc, hw, omega, v_x, v_y, yaw_rate, steer, mu, fz, out):
+    """``WheelFdd.tyre_force`` into ``out``: the wheel-frame F_x of the handling kernel of
+    constants ``hc`` (work array ``hw``) at the measured state on the loads ``fz``."""
+    _tyre_coefficients(fz, mu, hc, hw)
+    x = np.empty(7)
+    x[0], x[1], x[2] = v_x, v_y, yaw_rate
     for i in range(4):
-        if fc[FC_KINEMATICS] == 0.0:
-            rolling = thesis
-        else:
-            delta = steer if i < 2 else 0.0
-            rolling = ((v_x - fc[FC_POS_Y + i] * yaw_rate) * math.cos(delta)
-                       + (v_y + fc[FC_POS_X + i] * yaw_rate) * math.sin(delta))
-        o = omega[i] if omega[i] >= 0.0 else 0.0
-        roll = R_w * o
-        a_v, a_r = abs(rolling), abs(roll)
-        m = a_v if a_v >= a_r else a_r
-        m = m if m >= floor else floor
-        kappa = (roll - rolling) / m
-        Bs = fc[FC_B + i] * kappa
-        phi = Bs - fc[FC_E + i] * (Bs - math.atan(Bs))
-        out[i] = mu[i] * fc[FC_D + i] * math.sin(fc[FC_C + i] * math.atan(phi))
+        x[3 + i] = omega[i]
+    cos_s, sin_s = math.cos(steer), math.sin(steer)
+    v_cg = signed_speed(v_x, v_y)
+    for i in range(4):
+        _wheel_forces(x, cos_s, sin_s, hc, hw, i, v_cg, MOVED_ANY)
+        out[i] = hw[W_FX, i]
 
 
 @jit
-def fdd_update(fs, fc, stamp_ns, omega, v_x, v_y, yaw_rate, steer, mu, torque, f_hat):
+def fdd_update(fs, fc, hc, hw, stamp_ns, omega, v_x, v_y, yaw_rate, steer, mu, torque, f_hat):
     """``WheelFdd.update`` for a measurement later than the last (or the first, where
-    ``torque`` is not read): advances ``fs``; ``f_hat`` is scratch (4)."""
-    fdd_tyre_force(fc, omega, v_x, v_y, yaw_rate, steer, mu, f_hat)
+    ``torque`` is not read): advances ``fs``; ``hc``, ``hw`` the FDD's handling kernel's;
+    ``f_hat`` is scratch (8)."""
+    fz = f_hat[4:8]
+    fdd_normal_loads(fs, fc, stamp_ns, v_x, v_y, yaw_rate, fz)
+    fdd_tyre_force(hc, hw, omega, v_x, v_y, yaw_rate, steer, mu, fz, f_hat)
+    fs[F_VX], fs[F_VY] = v_x, v_y
     if fs[F_STARTED] == 0.0:
         fs[F_STARTED], fs[F_STAMP] = 1.0, stamp_ns
         for i in range(4):

@@ -6,8 +6,8 @@
 # detection on the wheel-speed residuals, whose verdict RSMC uses), with recorder_node.
 # Without the fault and without controllers: full_iso3888_rough_80kmh.yaml.
 # What it shows (chassis-lab offline of this file, the graph gives the same): the FDD flags rr at
-# 2.88 s and RSMC takes the wheel out; side slip stays small (peak 0.040 rad), but yaw control
-# follows the path worse than the driver alone (15 cones hit, 9 with --controller none): the
+# 3.30 s and RSMC takes the wheel out; side slip stays small (peak 0.039 rad), but yaw control
+# follows the path worse than the driver alone (16 cones hit, 9 with --controller none): the
 # thesis' reference, designed on the handling car's static loads, does not match a pure-pursuit
 # driver on a rolling, load-transferring car (docs/results_dyc.md, ISO 3888-1 section).
 chassis_lab:
@@ -27,8 +27,8 @@ plant_node:
     dt: 0.001
     handling:
       # The thesis' pure slip, not the full car's default friction ellipse: the yaw law and the FDD
-      # model pure slip on static loads, and on the ellipse this car defeats them (RSMC: β 2.91
-      # rad, a spin; all four wheels flagged; the driver alone keeps β at 0.017 rad).
+      # model pure slip by default, and on the ellipse this car defeats them (RSMC: β 3.14 rad,
+      # a spin; all four wheels flagged; the driver alone keeps β at 0.017 rad).
       combined_slip: pure
     ride:
       tyre_contact: unilateral
