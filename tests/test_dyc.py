@@ -39,6 +39,32 @@ def test_limits_hold_and_the_rest_goes_to_the_other_wheels():
     assert np.all(np.sign(T) == -np.sign(G))
 
 
+def test_bounds_of_either_sign_hold_and_include_zero():
+    upper, lower = np.array([50.0, 300.0, 300.0, 300.0]), np.array([-300.0, -20.0, -300.0, 0.0])
+    T = allocate(G, -200.0, np.ones(4, bool), upper, lower)      # the bounds allow -232.3
+    assert np.all(T <= upper + 1e-9) and np.all(T >= lower - 1e-9)
+    assert G @ T == pytest.approx(-200.0, rel=1e-12)
+    T = allocate(G, -1e4, np.ones(4, bool), upper, lower)        # beyond: each at its bound
+    np.testing.assert_allclose(T, [50.0, -20.0, 300.0, 0.0])
+
+
+def test_friction_bounds_are_the_tyres_peak_at_the_load():
+    """C = R_w μ D_x(F_z), D_x = a1 F_z² + a2 F_z (F_z in kN) of the thesis' longitudinal curve:
+    at 3 kN on μ = 0.3, C = 0.3 × 0.3 × (a1·9 + a2·3); the brake b shifts the bounds to
+    b ± C, and neither passes the torque limit nor leaves out 0; a wheel in the air gets 0."""
+    from chassis_lab.core.dyc import friction_bounds
+    from chassis_lab.core.tyre import THESIS_LONGITUDINAL as lon
+    grip = P.R_w * 0.3 * (lon.a1 * 9.0 + lon.a2 * 3.0)
+    lower, upper = friction_bounds([3000.0, 3000.0, 6000.0, 0.0], [0.3, 0.3, 1.0, 1.0], 0.0,
+                                   1000.0, P)
+    assert upper[0] == pytest.approx(grip, rel=1e-12) and lower[0] == pytest.approx(-grip)
+    assert upper[2] == 1000.0 and lower[2] == -1000.0 and upper[3] == lower[3] == 0.0
+    lower, upper = friction_bounds(np.full(4, 3000.0), np.full(4, 0.3), 200.0, 1000.0, P)
+    assert upper[0] == pytest.approx(200.0 + grip) and lower[0] == pytest.approx(min(0.0, 200.0 - grip))
+    lower, upper = friction_bounds(np.full(4, 3000.0), np.full(4, 0.3), 2 * grip, 1000.0, P)
+    assert lower[0] == 0.0 and upper[0] == pytest.approx(3 * grip)
+
+
 def test_yaw_moment_of_torques_left_minus_right():
     """More drive on the right wheels: a yaw moment to the left, l_s·ΔT/R_w."""
     assert yaw_moment(P, [0.0, 100.0, 0.0, 100.0]) == pytest.approx(2 * 0.8 * 100.0 / 0.3)

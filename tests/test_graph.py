@@ -450,7 +450,8 @@ def test_whole_graph_on_the_full_car_equals_offline(tmp_path, compose):
     assert observers['faults'].verdict.failed == ('rr',)
     recorded = load_run(info['recording']['path'])
     statuses = recorded.statuses
-    assert statuses['fdd_node/rr'].message.startswith('torque actuator failed since 2.9')
+    since = observers['faults'].verdict.since[3] * 1e-9
+    assert statuses['fdd_node/rr'].message == f'torque actuator failed since {since:.3f} s'
     # every answer recorded, the last state's too (in a container, the nodes beside the plant
     # answer it before their process ends with the plant's run)
     for topic in ('/suspension/force_cmd', '/dyc/torque_cmd', '/fdd/faults'):

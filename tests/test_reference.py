@@ -8,7 +8,7 @@ import pytest
 from chassis_lab.core import bicycle_smc as bs
 from chassis_lab.core import reference as rf
 from chassis_lab.core.drivers import SineSteer
-from chassis_lab.core.handling import THESIS_HANDLING, bicycle_matrices
+from chassis_lab.core.handling import THESIS_HANDLING, bicycle_matrices, understeer_gradient
 from chassis_lab.core.params import ParameterError, validate
 
 P = THESIS_HANDLING
@@ -234,6 +234,22 @@ def test_filter_is_the_first_order_lag_of_a_steering_step():
     np.testing.assert_allclose(out[later, 1], (0.5 - out[later, 0]) / 0.2, rtol=1e-12)
 
 
+@pytest.mark.parametrize('v', [15.0, 35.0])
+def test_the_default_lag_is_the_cars_own_at_the_speed(v):
+    """τ = 0: a steering step at speed v is followed with the lag k1(v) I_z/(2 l_f C_f), worked
+    out here from the car's parameters (0.089 s at 15 m/s, 0.207 s at 35 m/s)."""
+    k1 = v / (P.wheelbase + understeer_gradient(P) * v ** 2)
+    tau = k1 * P.I_z / (2.0 * P.l_f * P.C_f)
+    assert tau == pytest.approx({15.0: 0.0888, 35.0: 0.2072}[v], abs=1e-4)
+    ref = rf.YawReference(P, rf.ReferenceConfig(sigma=1.0))
+    t = np.arange(1001) * 1e-3
+    delta = np.where(t >= 0.1, 0.05, 0.0)
+    out = run_reference(ref, t, delta, np.full_like(t, v))
+    later = t >= 0.2
+    expected = k1 * 0.05 * (1.0 - np.exp(-(t[later] - 0.0995) / tau))
+    np.testing.assert_allclose(out[later, 0], expected, atol=2e-5 * k1 * 0.05 / 0.5)
+
+
 @pytest.mark.parametrize('mode', ['fixed', 'time_varying'])
 def test_derivatives_match_differences_of_the_output(mode):
     dt = 1e-3
@@ -326,7 +342,9 @@ def test_parameters_and_builder():
         rf.build_reference(planned, P)
     driver = SineSteer(t0=0.5, amplitude=0.08, period=4.0)
     ref = rf.build_reference(planned, P, plan=driver, v=25.0, duration=7.0)
-    assert ref.config.sigma == rf.planned_sigma(P, 25.0, 0.0349, driver, 1e-3, 7.0, tau=0.15)
+    # the default lag is the car's own at the planned speed
+    assert ref.config.sigma == rf.planned_sigma(P, 25.0, 0.0349, driver, 1e-3, 7.0,
+                                                tau=rf.matched_tau(P, 25.0))
 
 
 # --- the 2-DOF chapter ------------------------------------------------------------------------

@@ -139,7 +139,7 @@ def test_the_cases_exercise_what_they_claim():
     assert np.ptp(log.column('torque')[:, 1]) > 0 and np.ptp(log.column('torque')[:, 0]) > 0
     (_, laws, _, _, observers), _ = _both(*RUNS['the whole graph: full car, LQR + RSMC + FDD'])
     since = observers['faults'].verdict.since
-    assert since[:3] == (None,) * 3 and 2.8e9 < since[3] < 3.1e9
+    assert since[:3] == (None,) * 3 and 2.5e9 < since[3] < 4e9      # after the onset, in the run
     assert laws['suspension'].saturated >= 0 and laws['torque'].saturated > 0
 
 

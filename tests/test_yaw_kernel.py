@@ -9,6 +9,7 @@ from chassis_lab.config import Scenario
 from chassis_lab.core import dyc, fdd, jit, simulate
 from chassis_lab.core import handling as hm
 from chassis_lab.core import yaw_kernel as yk
+from chassis_lab.core.handling_kernel import HandlingKernel
 from chassis_lab.core.reference import ReferenceConfig, YawReference
 from chassis_lab.tools.offline import offline_setup
 from conftest import SCENARIOS
@@ -44,6 +45,19 @@ def test_the_compiled_reference_is_the_numpy_one_to_the_bit(mode):
     assert len(sigmas) == 1 if mode == 'fixed' else len(sigmas) > 20    # σ really moves
 
 
+def test_the_compiled_friction_bounds_are_numpys_to_rounding():
+    c = HandlingKernel(P)._c
+    rng = np.random.default_rng(11)
+    lower, upper = np.empty(4), np.empty(4)
+    for _ in range(500):
+        fz = rng.uniform(-500.0, 8000.0, 4)
+        mu, brake = rng.uniform(0.1, 1.1, 4), rng.choice([0.0, rng.uniform(0.0, 3000.0)])
+        yk.friction_bounds_into(fz, mu, brake, 1000.0, c, lower, upper)
+        expected = dyc.friction_bounds(fz, mu, brake, 1000.0, P)
+        np.testing.assert_allclose(lower, expected[0], rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(upper, expected[1], rtol=1e-12, atol=1e-9)
+
+
 def test_a_forces_reference_has_no_compiled_form():
     assert YawReference(P, ReferenceConfig(gamma2='forces')).kernel_constants() is None
 
@@ -55,11 +69,13 @@ def test_the_compiled_allocation_is_numpys_to_rounding():
         G = rng.normal(0.0, 1e-3, 4) * rng.integers(0, 2, 4)       # some wheels without effect
         active = rng.random(4) < 0.8
         demand, limit = rng.normal(0.0, 1.0), rng.uniform(100.0, 600.0)
-        expected = dyc.allocate(G, demand, active, limit)
+        upper = limit * rng.uniform(0.0, 1.0, 4) if rng.random() < 0.5 else np.full(4, limit)
+        lower = -limit * rng.uniform(0.0, 1.0, 4) if rng.random() < 0.5 else -upper
+        expected = dyc.allocate(G, demand, active, upper, lower)
         T = np.empty(4)
-        yk.allocate_into(G, demand, active.copy(), limit, T)
+        yk.allocate_into(G, demand, active.copy(), lower, upper, T)
         np.testing.assert_allclose(T, expected, rtol=1e-12, atol=1e-9 * limit)
-        if np.any(np.abs(expected) == limit):
+        if np.any((expected == upper) | (expected == lower)):
             clipped += 1
         elif np.any(G[active] != 0.0):
             assert G @ T == pytest.approx(demand, rel=1e-9, abs=1e-12)   # met within the limits

@@ -9,8 +9,14 @@ snapshot to four wheel torques, N·m, drive positive).
       T = −G⁺ [φ − γ̈_d + c·ė + (ρ + η)·sat(s/Φ)],   G⁺ = Gᵀ/(G Gᵀ),
 
   the minimum-norm split over the four wheels, made saturation-aware: a wheel whose share
-  exceeds the torque limit is held at the limit and the rest is split again over the others
-  (:func:`allocate`). Outside the boundary layer it makes s·ṡ ≤ −η|s| when |d| ≤ ρ.
+  leaves its bounds is held at the bound and the rest is split again over the others
+  (:func:`allocate`). Outside the boundary layer it makes s·ṡ ≤ −η|s| when |d| ≤ ρ. The bounds
+  (``allocation``): ``limit``, the thesis', ±torque limit; ``friction`` (the default), also no
+  more than the tyre can pass to the road: the wheel receives T − b (b the driver's brake), so
+  b − C ≤ T ≤ b + C with C = R_w μ D_x(F̂_z), the longitudinal Magic Formula's peak at the
+  wheel's estimated load (:func:`friction_bounds`); a torque beyond it only spins or locks the
+  wheel. The bounds always include 0, so a brake that alone exceeds the tyre's grip is not
+  released (that is an ABS' task).
 - ``rsmc``: the reliable SMC (spec §6). The wheels the FDD flags are commanded nothing, and
   take the torque the FDD estimates they receive as û_n (``Verdict.delivered``: 0 for an
   outage, a degradation or an amplification once commanded nothing; the constant torque of a
@@ -30,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import handling as hm
+from . import tyre
 from .loads import LoadModel, accelerations, estimated_loads, load_model
 from .params import Param
 from .ride import GRAVITY
@@ -38,6 +45,8 @@ from .run_kernel import LAW_SLIDING, ZERO_LAW
 
 YAW_NODE = 'yaw_smc_node'
 YAW_LAWS = ('none', 'smc', 'rsmc')
+#: the torque bounds of the allocation (module docstring)
+ALLOCATIONS = ('friction', 'limit')
 
 
 class NoTorque:
@@ -64,11 +73,14 @@ class SmcGains:
     rho: float      #: bound on the model error d, rad/s³
 
 
-def allocate(G, demand, active, limit):
+def allocate(G, demand, active, upper, lower=None):
     """Torques T (4) with G·T = ``demand`` of least norm over the ``active`` wheels, each within
-    ±``limit``: the minimum-norm split, and where a share exceeds the limit that wheel is held
-    at it and the rest split again over the others (the demand is met whenever the limits
-    allow). Inactive wheels get 0."""
+    [``lower``, ``upper``] (scalars or 4 values, lower ≤ 0 ≤ upper; ``lower`` None: −upper):
+    the minimum-norm split, and where a share leaves its bounds that wheel is held at the bound
+    and the rest split again over the others (the demand is met whenever the bounds allow).
+    Inactive wheels get 0."""
+    upper = np.broadcast_to(np.asarray(upper, dtype=float), (4,))
+    lower = -upper if lower is None else np.broadcast_to(np.asarray(lower, dtype=float), (4,))
     T = np.zeros(4)
     free = np.array(active, dtype=bool)
     for _ in range(4):
@@ -78,13 +90,24 @@ def allocate(G, demand, active, limit):
             break
         rest = demand - G[~free] @ T[~free]
         share = g * (rest / norm)
-        over = free & (np.abs(share) > limit)
+        over = free & ((share > upper) | (share < lower))
         T[free] = share[free]
         if not over.any():
             break
-        T[over] = np.sign(share[over]) * limit
+        T[over] = np.clip(share[over], lower[over], upper[over])
         free &= ~over
     return T
+
+
+def friction_bounds(fz, mu, brake, limit, params):
+    """(lower, upper) torque bounds (4 each, N·m) of the ``friction`` allocation (module
+    docstring) at estimated loads ``fz`` (N), friction ``mu``, the driver's brake (N·m)."""
+    fz = np.asarray(fz, dtype=float)
+    on = fz > 0.0
+    _, _, D, _ = tyre.THESIS_LONGITUDINAL.coefficients(np.where(on, fz, 1.0))
+    grip = np.where(on, params.R_w * np.asarray(mu, dtype=float) * D, 0.0)
+    return (np.maximum(-limit, np.minimum(0.0, brake - grip)),
+            np.minimum(limit, brake + grip))
 
 
 class SlidingModeYaw:
@@ -103,7 +126,10 @@ class SlidingModeYaw:
     inputs = ('faults',)     #: the FDD's verdict of the previous step (simulate.run, the node)
 
     def __init__(self, params, dynamics, reference, gains, limit, reliable=False,
-                 friction_bound=0.0, loads=None):
+                 friction_bound=0.0, loads=None, allocation='friction'):
+        if allocation not in ALLOCATIONS:
+            raise ValueError(f'allocation must be one of {ALLOCATIONS}, not {allocation!r}')
+        self.allocation = allocation
         self.params = params
         self.dynamics = dynamics
         self.reference = reference
@@ -151,7 +177,12 @@ class SlidingModeYaw:
             healthy = ~np.asarray(faults.alarm, dtype=bool)
             delivered = np.nan_to_num(np.asarray(faults.delivered, dtype=float))
             received = np.where(healthy, received, delivered)
-        torque = allocate(G, -v - G @ received, healthy, self.limit)
+        if self.allocation == 'friction':
+            lower, upper = friction_bounds(fz, snapshot.mu, snapshot.brake, self.limit,
+                                           self.params)
+        else:
+            lower, upper = -self.limit, self.limit
+        torque = allocate(G, -v - G @ received, healthy, upper, lower)
         self.saturated += int(np.count_nonzero(np.abs(torque) >= self.limit))
         self.report = {'reference': gamma_d, 'sliding': s, 'error': e, 'phi': phi, 'G': G,
                        'yaw_moment': yaw_moment(self.params, torque)}
@@ -176,16 +207,16 @@ class SlidingModeYawKernel(SlidingModeYaw):
     and the reference one with ``kernel_constants()`` (:func:`build_yaw_law` checks)."""
 
     def __init__(self, params, dynamics, reference, gains, limit, reliable=False,
-                 friction_bound=0.0, loads=None):
+                 friction_bound=0.0, loads=None, allocation='friction'):
         self._ls, self._rs = np.zeros(yk.N_LAW), np.zeros(yk.N_REFERENCE)
         self._out, self._G = np.zeros(yk.N_OUT), np.zeros(4)
         self._inputs = (np.zeros(hm.N_STATE), np.zeros(4), np.zeros(4), np.zeros(4))
         self._rc = reference.kernel_constants()
         super().__init__(params, dynamics, reference, gains, limit, reliable, friction_bound,
-                         loads)
+                         loads, allocation)
         self._lc = np.array([gains.c, gains.phi, gains.rho + gains.eta, limit, float(reliable),
-                             friction_bound, *self.loads.static, *self.loads.gain.ravel()],
-                            dtype=float)
+                             friction_bound, *self.loads.static, *self.loads.gain.ravel(),
+                             ALLOCATIONS.index(allocation)], dtype=float)
         # numba loads (or compiles) the kernel now, not at a real-time run's first state
         idle = np.zeros(4)
         yk.smc_command(self._ls.copy(), self._lc, self._rs.copy(), self._rc,
@@ -249,6 +280,10 @@ def yaw_params(vehicle_param, torque_limit_param, beta_max_param, reference_para
         torque_limit_param,
         beta_max_param,
         *hm.MODEL_PARAMS,
+        Param('allocation', 'friction', "bounds of each wheel's torque: 'friction' (the torque "
+              "limit, and no more than the tyre can pass at its estimated load and mu, the "
+              "driver's brake counted) or 'limit' (the torque limit only, the thesis')",
+              choices=ALLOCATIONS),
         Param('smc.eta', 10.0, 'reaching gain η (the thesis\')', 'rad/s³', 0.0, 1e6, lo_open=True),
         Param('smc.c', 1.0, 'sliding surface s = de/dt + c e (the thesis\')', '1/s', 0.0, 1e3,
               lo_open=True),
@@ -283,4 +318,4 @@ def build_yaw_law(values, vehicle, dt=1e-3):
     law = SlidingModeYawKernel if compiled else SlidingModeYaw
     return law(p, dynamics, reference, gains, values['torque_limit'],
                reliable=values['law'] == 'rsmc', friction_bound=values['reference.friction_bound'],
-               loads=load_model(vehicle, values['model.loads']))
+               loads=load_model(vehicle, values['model.loads']), allocation=values['allocation'])

@@ -124,14 +124,14 @@ THESIS_SLIP = SlipOptions()
 #: the normal loads a controller's model may take (``loads.load_model``)
 LOADS = ('transfer', 'static')
 
-#: a controller's own model of the car (yaw_smc_node, fdd_node): slips (the thesis' by default)
-#: and normal loads
+#: a controller's own model of the car (yaw_smc_node, fdd_node): slips and normal loads, by
+#: default the car's own (the thesis scenarios set the thesis' slips)
 MODEL_PARAMS = (
-    Param('model.kinematics', 'thesis', "slips of the controller's model: 'thesis' (the CG "
-          "speed in every slip ratio) or 'corner' (each wheel's own velocity, from the measured "
-          "yaw rate and the car's geometry)", choices=KINEMATICS),
-    Param('model.combined_slip', 'pure', "the controller's tyre: 'pure' slip (the thesis') or "
-          "'ellipse' (a braking tyre loses cornering force)", choices=tyre.COMBINED),
+    Param('model.kinematics', 'corner', "slips of the controller's model: 'corner' (each "
+          "wheel's own velocity, from the measured yaw rate and the car's geometry) or 'thesis' "
+          "(the CG speed in every slip ratio)", choices=KINEMATICS),
+    Param('model.combined_slip', 'ellipse', "the controller's tyre: 'ellipse' (a braking tyre "
+          "loses cornering force) or 'pure' slip (the thesis')", choices=tyre.COMBINED),
     Param('model.loads', 'transfer', "normal loads of the controller's model: 'transfer' (static "
           "plus the steady load transfer of the accelerations measured from the velocities; a "
           "car without ride and coupling data has none) or 'static'", choices=LOADS),
@@ -140,8 +140,9 @@ MODEL_PARAMS = (
 
 def model_slip(values):
     """The :class:`SlipOptions` of a controller's validated values (:data:`MODEL_PARAMS`)."""
-    return SlipOptions(kinematics=values.get('model.kinematics', 'thesis'),
-                       combined=values.get('model.combined_slip', 'pure'))
+    defaults = {p.name: p.default for p in MODEL_PARAMS}
+    return SlipOptions(**{key: values.get(name, defaults[name]) for key, name in (
+        ('kinematics', 'model.kinematics'), ('combined', 'model.combined_slip'))})
 
 
 @dataclass(frozen=True)

@@ -12,13 +12,16 @@ They are blended, γ_d = σ γ1 + (1 − σ) γ2, 0 ≤ σ ≤ 1, with σ fixed,
 acceleration (:func:`lateral_sigma`). :class:`YawReference` is the per-step form a controller
 calls; it returns γ_d and its first two time derivatives.
 
-The default τ = 0.15 s is the car's own yaw response time at the thesis' 25 m/s, measured two
-ways that agree: the slow eigenvalue of the 2-DOF model, 1/6.65 s, and τ = k1/b2
-(:func:`matched_tau`, 0.148 s), the lag at which the reference's initial yaw acceleration after a
-steering step, k1 δ/τ, equals the one the front tyres give the car by themselves, b2 δ =
-2 l_f C_f δ/I_z. A faster reference would ask the yaw-moment actuators to yaw the car faster
-than its steering does at the start of every manoeuvre; a slower one would ask them to hold it
-back. It delays the lane change's γ1 peak by ≈ 0.15 s and lowers it by 2.7 %.
+The thesis' τ = 0.15 s is the car's own yaw response time at its 25 m/s, measured two ways that
+agree: the slow eigenvalue of the 2-DOF model, 1/6.65 s, and τ = k1/b2 (:func:`matched_tau`,
+0.148 s), the lag at which the reference's initial yaw acceleration after a steering step,
+k1 δ/τ, equals the one the front tyres give the car by themselves, b2 δ = 2 l_f C_f δ/I_z. A
+faster reference would ask the yaw-moment actuators to yaw the car faster than its steering does
+at the start of every manoeuvre; a slower one would ask them to hold it back. It delays the lane
+change's γ1 peak by ≈ 0.15 s and lowers it by 2.7 %. Since k1 grows with speed, so does the
+matched lag (0.089 s at 15 m/s, 0.207 s at 35 m/s on the thesis car): ``reference.tau = 0`` (the
+default) takes :func:`matched_tau` at the current speed, every step; a positive value holds it
+(the thesis scenarios hold 0.15 s).
 """
 from dataclasses import dataclass, replace
 import math
@@ -248,9 +251,9 @@ def lateral_sigma(p, v, beta_max, int_ay_over_v, int_gamma2, int_difference, pre
 # --- parameters -----------------------------------------------------------------------------
 
 REFERENCE_PARAMS = (
-    Param('reference.tau', 0.15, 'lag of the manoeuvrability reference gamma1 = k1 delta/(1 + tau '
-          's); 0.15 s is the thesis car\'s yaw response time at 25 m/s', 's', 0.0, 2.0,
-          lo_open=True),
+    Param('reference.tau', 0.0, 'lag of the manoeuvrability reference gamma1 = k1 delta/(1 + tau '
+          's); 0: the car\'s own, k1 I_z/(2 l_f C_f) at the current speed (0.148 s for the thesis '
+          'car at 25 m/s, whose thesis value is 0.15 s)', 's', 0.0, 2.0),
     Param('reference.sigma_mode', 'fixed', 'weight sigma of gamma1 in gamma_d = sigma gamma1 + '
           '(1 - sigma) gamma2: fixed (reference.sigma), planned (from the planned manoeuvre), '
           'time_varying (|k beta_max/(h delta)|), lateral (from the lateral acceleration)',
@@ -278,7 +281,7 @@ class ReferenceConfig:
     :func:`planned_sigma`); the reference then uses it as in ``fixed``.
     """
 
-    tau: float = 0.15                 #: γ1 lag, s
+    tau: float = 0.0                  #: γ1 lag, s (0: :func:`matched_tau` at the current speed)
     sigma_mode: str = 'fixed'
     sigma: float = 0.5                #: fixed (or planned) σ
     beta_max: float = BETA_MAX_DRY    #: side-slip limit, rad
@@ -292,8 +295,8 @@ class ReferenceConfig:
             raise ValueError(f'sigma_mode must be one of {SIGMA_MODES}, not {self.sigma_mode!r}')
         if self.gamma2 not in GAMMA2_FORMS:
             raise ValueError(f'gamma2 must be one of {GAMMA2_FORMS}, not {self.gamma2!r}')
-        if not (self.tau > 0.0 and math.isfinite(self.tau)):
-            raise ValueError(f'tau = {self.tau!r} must be finite and > 0')
+        if not (self.tau >= 0.0 and math.isfinite(self.tau)):
+            raise ValueError(f'tau = {self.tau!r} must be finite and >= 0')
         if not 0.0 <= self.sigma <= 1.0:
             raise ValueError(f'sigma = {self.sigma!r} must be in [0, 1]')
         if not (self.beta_max > 0.0 and self.integral_floor > 0.0 and self.speed_floor > 0.0
@@ -321,7 +324,7 @@ def build_reference(values, p, plan=None, v=None, duration=None, dt=1e-3, owner=
             raise ParameterError(f"{owner}: 'reference.sigma_mode' = 'planned' needs the planned "
                                  'manoeuvre and speed')
         config = replace(config, sigma=planned_sigma(p, v, config.beta_max, plan, dt, duration,
-                                                     config.tau))
+                                                     config.tau or matched_tau(p, v)))
     return YawReference(p, config)
 
 
@@ -413,7 +416,7 @@ class YawReference:
             cfg.sigma_mode, yk.SIGMA_HELD)
         return np.array([mode, cfg.tau, cfg.sigma, cfg.beta_max, cfg.delta_floor,
                          cfg.integral_floor, cfg.speed_floor, p.wheelbase, understeer_gradient(p),
-                         p.C_f, p.C_r, p.l_f, p.l_r, p.m], dtype=float)
+                         p.C_f, p.C_r, p.l_f, p.l_r, p.m, p.I_z], dtype=float)
 
     def update(self, t, delta, v, *, a_y=None, beta=None, yaw_rate=None, fy_front=None,
                fy_rear=None):
@@ -454,11 +457,12 @@ class YawReference:
             g2_dot = g2_ddot = 0.0
         else:
             n, h = prev.n + 1, t - prev.t
+            tau = cfg.tau or g.k1 * p.I_z / (2.0 * p.l_f * p.C_f)     # matched_tau at v
             slope = (u - prev.u) / h
-            decay = math.exp(-h / cfg.tau)
-            x = u - cfg.tau * slope + (prev.x - prev.u + cfg.tau * slope) * decay
-            x_dot = (u - x) / cfg.tau
-            x_ddot = (slope - x_dot) / cfg.tau
+            decay = math.exp(-h / tau)
+            x = u - tau * slope + (prev.x - prev.u + tau * slope) * decay
+            x_dot = (u - x) / tau
+            x_ddot = (slope - x_dot) / tau
             g2_dot, g2_ddot = _backward(g2, prev.g2, prev.g2_dot, h, prev.h, prev.n)
         diff = x - g2
 

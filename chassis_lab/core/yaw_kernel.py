@@ -15,7 +15,8 @@ import math
 import numpy as np
 
 from . import handling as hm
-from .handling_kernel import MOVED_ANY, W_FX, _tyre_coefficients, _wheel_forces, _yaw_terms
+from .handling_kernel import (LONG, MOVED_ANY, R_W, W_FX, _mf_coefficients, _tyre_coefficients,
+                             _wheel_forces, _yaw_terms)
 from .jit import jit
 from .loads import accelerations, estimated_loads
 from .kernels import signed_speed
@@ -30,10 +31,10 @@ _VX, _VY, _R, _OMEGA = hm.VX, hm.VY, hm.YAW_RATE, hm.OMEGA.start
 (R_STARTED, R_T, R_N, R_H, R_U, R_X, R_G2, R_G2_DOT, R_SIG, R_SIG_DOT, R_I_AY, R_AY_V, R_BETA0,
  R_I_G2, R_I_DIFF, R_DIFF) = range(16)
 N_REFERENCE = 16
-#: reference constants: σ mode (below), τ, σ, β_max, δ floor, integral floor, speed floor, then
-#: the car's l, k_us, C_f, C_r, l_f, l_r, m
+#: reference constants: σ mode (below), τ (0: matched at the speed), σ, β_max, δ floor, integral
+#: floor, speed floor, then the car's l, k_us, C_f, C_r, l_f, l_r, m, I_z
 (RC_MODE, RC_TAU, RC_SIGMA, RC_BETA_MAX, RC_DELTA_FLOOR, RC_INTEGRAL_FLOOR, RC_SPEED_FLOOR,
- RC_L, RC_K_US, RC_C_F, RC_C_R, RC_L_F, RC_L_R, RC_M) = range(14)
+ RC_L, RC_K_US, RC_C_F, RC_C_R, RC_L_F, RC_L_R, RC_M, RC_I_Z) = range(15)
 #: σ modes (``fixed`` and ``planned`` both hold RC_SIGMA); ``lateral`` from β and γ, as the
 #: yaw law gives them (no a_y)
 SIGMA_HELD, SIGMA_TIME_VARYING, SIGMA_LATERAL = 0, 1, 2
@@ -65,7 +66,7 @@ def reference_update(rs, rc, t, delta, v, beta, yaw_rate):
     first call): advances the state ``rs``; returns (γ_d, γ̇_d, γ̈_d, γ1, γ2, σ)."""
     v = max(v, rc[RC_SPEED_FLOOR])
     k1, k2, k, k3, h_gain = _gains(rc, v)
-    tau = rc[RC_TAU]
+    tau = rc[RC_TAU] or k1 * rc[RC_I_Z] / (2.0 * rc[RC_L_F] * rc[RC_C_F])
     u = k1 * delta
     g2 = k2 * delta
     first = rs[R_STARTED] == 0.0
@@ -133,18 +134,20 @@ def reference_update(rs, rc, t, delta, v, beta, yaw_rate):
 L_STARTED, L_STAMP, L_STEER, L_VX, L_VY = range(5)
 N_LAW = 5
 #: law constants: c, Φ, ρ + η, torque limit, reliable (1.0) or not, friction bound, then the
-#: load model's static loads (4) and gain (4 × 2, row by row)
+#: load model's static loads (4) and gain (4 × 2, row by row), the allocation (0 friction,
+#: 1 limit: ``dyc.ALLOCATIONS``)
 LC_C, LC_PHI, LC_GAIN, LC_LIMIT, LC_RELIABLE, LC_FRICTION_BOUND, LC_STATIC = range(7)
 LC_LOAD_GAIN = LC_STATIC + 4
+LC_ALLOCATION = LC_LOAD_GAIN + 8
 #: what a command reports: torques (4), then γ_d, s, e, φ, wheels at the limit; G comes apart
 (O_TORQUE, O_REFERENCE, O_SLIDING, O_ERROR, O_PHI, O_AT_LIMIT) = (0, 4, 5, 6, 7, 8)
 N_OUT = 9
 
 
 @jit
-def allocate_into(G, demand, active, limit, T):
-    """``dyc.allocate(G, demand, active, limit)`` into ``T``; ``active`` (4 booleans) is used
-    as scratch (it ends as the wheels left free)."""
+def allocate_into(G, demand, active, lower, upper, T):
+    """``dyc.allocate(G, demand, active, upper, lower)`` into ``T`` (bounds 4 values each);
+    ``active`` (4 booleans) is used as scratch (it ends as the wheels left free)."""
     for i in range(4):
         T[i] = 0.0
     for _ in range(4):
@@ -164,12 +167,24 @@ def allocate_into(G, demand, active, limit, T):
             if active[i]:
                 share = G[i] * (rest / norm)
                 T[i] = share
-                if abs(share) > limit:
-                    T[i] = math.copysign(limit, share)
+                if share > upper[i] or share < lower[i]:
+                    T[i] = min(max(share, lower[i]), upper[i])
                     active[i] = False
                     any_over = True
         if not any_over:
             break
+
+
+@jit
+def friction_bounds_into(fz, mu, brake, limit, c, lower, upper):
+    """``dyc.friction_bounds`` into ``lower``, ``upper`` with the law's handling constants."""
+    for i in range(4):
+        grip = 0.0
+        if fz[i] > 0.0:
+            _, _, D, _ = _mf_coefficients(c, LONG, fz[i])
+            grip = c[R_W] * mu[i] * D
+        lower[i] = max(-limit, min(0.0, brake - grip))
+        upper[i] = min(limit, brake + grip)
 
 
 @jit
@@ -217,7 +232,13 @@ def smc_command(ls, lc, rs, rc, h, steer, stamp_ns, mu, brake, alarm, delivered,
         answered += G[i] * received
     torque = out[O_TORQUE:O_TORQUE + 4]
     limit = lc[LC_LIMIT]
-    allocate_into(G, -v_law - answered, healthy, limit, torque)
+    lower, upper = np.empty(4), np.empty(4)
+    if lc[LC_ALLOCATION] == 0.0:
+        friction_bounds_into(fz, mu, brake, limit, c, lower, upper)
+    else:
+        for i in range(4):
+            lower[i], upper[i] = -limit, limit
+    allocate_into(G, -v_law - answered, healthy, lower, upper, torque)
     at_limit = 0
     for i in range(4):
         at_limit += abs(torque[i]) >= limit

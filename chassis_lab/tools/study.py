@@ -5,7 +5,10 @@ law fault-free, and with the yaw law under each wheel-torque fault on each wheel
 A cell is a scenario file with overrides (:data:`MANOEUVRES`, :data:`CARS`, :data:`ROADS`,
 :data:`FRICTION`); rough roads only on cars with a ride part (a handling car's loads are
 static, a road changes nothing). The full car runs the LQR suspension and the FDD's defaults
-(set for it); the handling cars keep their scenario's FDD (the thesis' threshold).
+(set for it); the handling cars keep their scenario's FDD (the thesis' threshold). The
+``handling`` car runs the thesis' law of its scenario files; the physical cars run the
+controllers' own model (their defaults: the car's slips, estimated loads, friction-aware
+allocation, the matched reference lag).
 
 What a run gives is a :class:`~chassis_lab.tools.fault_table.FaultRow`; :func:`cell_summaries`
 and :func:`totals` count, against the targets of :data:`TARGETS`: false alarms (any alarm in a
@@ -20,6 +23,7 @@ import itertools
 import numpy as np
 
 from ..core import handling as hm
+from ..core.controllers import YAW_PARAMS
 from ..core.fdd import FDD_PARAMS
 from .fault_table import FaultCase, run_cases, text_table
 
@@ -31,17 +35,23 @@ MANOEUVRES = {
     'iso3888_1': ('iso3888_80kmh', (), 2.5),
     'brake_in_turn': ('j_turn_25ms', ('driver.brake_torque=600', 'driver.brake_start=2'), 2.5),
 }
-#: the FDD's defaults (tuned for the full car, whose loads it cannot know)
+#: the FDD's defaults (tuned for the full car, whose loads it knows only roughly)
 _FDD_DEFAULTS = tuple(f'fdd_node:{p.name}={p.default}' for p in FDD_PARAMS)
+#: the controllers' own model of the car, their defaults, which the thesis scenarios replace by
+#: the thesis' law: a physical car runs with these
+_OWN_MODEL = tuple(f'{node}:{p.name}={p.default}' for node, params in (
+    ('yaw_smc_node', hm.MODEL_PARAMS + tuple(p for p in YAW_PARAMS
+                                             if p.name in ('allocation', 'reference.tau'))),
+    ('fdd_node', hm.MODEL_PARAMS)) for p in params)
 #: car → (overrides, has a ride part)
 CARS = {
     'handling': (('model=handling', 'handling.kinematics=thesis', 'handling.combined_slip=pure'),
                  False),
     'handling_physical': (('model=handling', 'handling.kinematics=corner',
-                           'handling.combined_slip=ellipse'), False),
+                           'handling.combined_slip=ellipse', *_OWN_MODEL), False),
     'full_lqr': (('model=full', 'vehicle=limousine', 'chassis_lab:controllers=lqr,rsmc',
                   'handling.combined_slip=ellipse', 'ride.tyre_contact=unilateral',
-                  'ride.end_stops=true', *_FDD_DEFAULTS), True),
+                  'ride.end_stops=true', *_FDD_DEFAULTS, *_OWN_MODEL), True),
 }
 #: road → overrides (a seed is added to the ISO 8608 roads)
 ROADS = {'flat': ('road.type=flat',), 'C': ('road.type=iso8608', 'road.iso8608.class=C'),

@@ -29,13 +29,24 @@ plant_node:
       margin_use: 0.8           # the centreline starts its lane changes inside the lanes
 yaw_smc_node:
   ros__parameters:
+    # The thesis' law (its reproduction): its model's slips (the CG speed in every slip ratio,
+    # pure slip), the actuators' limit as the only bound on a torque, the lag tau fixed at
+    # 0.15 s. The defaults are the car's own (docs/results_dyc.md, robustness).
+    model:
+      kinematics: thesis
+      combined_slip: pure
+    allocation: limit
     reference:
+      tau: 0.15                # s
       sigma: 0.5
 fdd_node:
   ros__parameters:
-    # The FDD's model is this plant's (static loads): fault-free residuals stay below 0.015 rad/s
-    # in every handling scenario, so the thesis' rule |r| <= J holds with J = 0.05 rad/s
-    # (the defaults are for the full car, whose loads the FDD cannot know).
+    # The FDD's model is this plant's (static loads, the thesis' slips): fault-free residuals
+    # stay below 0.015 rad/s in every handling scenario, so the thesis' rule |r| <= J holds with
+    # J = 0.05 rad/s (the defaults are for the full car, whose loads the FDD knows only roughly).
+    model:
+      kinematics: thesis
+      combined_slip: pure
     fdd:
       threshold: 0.05           # rad/s
       band_low: 1.0
