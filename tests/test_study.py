@@ -27,7 +27,15 @@ def test_cells_put_rough_roads_only_under_the_car_that_feels_them():
     path, overrides, law, _ = cells[-1].job(SCENARIOS, 'rsmc', FaultCase())
     assert path.name == 'j_turn_25ms.yaml' and law == 'rsmc'
     assert {'model=full', 'road.iso8608.class=C', 'road.iso8608.seed=3', 'road.mu_right=0.3',
-            'fdd_node:fdd.threshold=0.3'} <= set(overrides)
+            'fdd.threshold=0.3', 'model.kinematics=corner'} <= set(overrides)
+    # a study's own --set of a name the car sets comes later and wins, on both controllers
+    from chassis_lab.config import Scenario
+    path, overrides, _, _ = cells[-1].job(SCENARIOS, 'rsmc', FaultCase(),
+                                          ('model.kinematics=thesis', 'fdd.threshold=0.5'))
+    scenario = Scenario(path, overrides)
+    assert scenario.node_values('yaw_smc_node')['model.kinematics'] == 'thesis'
+    assert scenario.node_values('fdd_node')['model.kinematics'] == 'thesis'
+    assert scenario.node_values('fdd_node')['fdd.threshold'] == 0.5
 
 
 def test_summary_counts_what_each_target_asks():
@@ -78,3 +86,33 @@ def test_a_cell_through_the_command_is_its_cases_run_directly(tmp_path):
     assert cell['none']['beta_peak'] == none.beta_peak and none.alarmed == ()
     totals = {t['quantity']: t for t in out['totals']}
     assert totals['false alarms, fault-free runs']['value'] == '0/1'
+
+
+def test_the_full_car_on_the_controllers_defaults_no_alarm_and_no_spin_fault_free():
+    """Six fault-free cells of the full car with the LQR (lane change and sine with dwell; flat,
+    class C and D roads; dry and μ-split), RSMC on the controllers' own model: no wheel flagged,
+    no spin, and side slip within β_max in every one, where the driver alone spins or passes
+    β_max in three of them."""
+    cells = st.cells(['lane_change', 'sine_dwell'], ['full_lqr'], ['flat', 'C', 'D'], seeds=1,
+                     friction=['dry', 'split'])
+    cells = [c for c in cells if (c.manoeuvre, c.friction) in (
+        ('lane_change', 'split'), ('sine_dwell', 'dry'))]
+    assert len(cells) == 6
+    results = st.study(SCENARIOS, cells, kinds=(), jobs=1)
+    over_without = 0
+    for cell, runs in results.items():
+        law, none = runs['law'], runs['none']
+        assert law.alarmed == () and not law.spun and law.beta_ok, cell.label
+        over_without += not none.beta_ok
+    assert over_without >= 3
+
+
+def test_the_full_car_isolates_an_outage_on_each_wheel():
+    """ISO 3888-1 on μ = 0.35, flat road, full car: the outage of each wheel's actuator at 2.5 s
+    is flagged on that wheel alone, and RSMC keeps β within β_max (the driver alone: 0.8 rad)."""
+    cell = st.Cell('iso3888_1', 'full_lqr', 'flat', 'low')
+    runs = st.study(SCENARIOS, [cell], kinds=('outage',), jobs=1)[cell]
+    assert runs['none'].beta_peak > 0.5
+    assert [f.case.wheel for f in runs['faults']] == ['fl', 'fr', 'rl', 'rr']
+    for f in runs['faults']:
+        assert f.isolated and f.alarmed == (f.case.wheel,) and f.beta_ok, f.case.label

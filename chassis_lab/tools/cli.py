@@ -168,8 +168,9 @@ def build_parser():
     sty.add_argument('--law', default='rsmc', choices=('rsmc', 'smc'), help='yaw law (default rsmc)')
     sty.add_argument('--jobs', type=checks.count, default=None,
                      help='processes to run the cases on (default: one per core)')
-    _set_arg(sty, "into every run after the cell's own, e.g. model.kinematics=corner (the "
-             "controllers' model) or yaw_smc_node:smc.rho=20")
+    _set_arg(sty, "into every run after the cell's own, e.g. model.kinematics=thesis (the "
+             "controllers' model; the physical cars run the controllers' defaults, the handling "
+             "car its scenarios' thesis law) or yaw_smc_node:smc.rho=20")
     sty.add_argument('--totals-only', action='store_true', help='print the totals only')
     sty.add_argument('--plot', metavar='FILE.png', type=checks.figure_file,
                      help='draw peak side slip with the law against without it, per car')

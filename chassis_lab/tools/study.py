@@ -35,14 +35,14 @@ MANOEUVRES = {
     'iso3888_1': ('iso3888_80kmh', (), 2.5),
     'brake_in_turn': ('j_turn_25ms', ('driver.brake_torque=600', 'driver.brake_start=2'), 2.5),
 }
+# Set for every node that declares them (not NODE:NAME), so that a study's own --set of the same
+# name, which comes later, replaces them.
 #: the FDD's defaults (tuned for the full car, whose loads it knows only roughly)
-_FDD_DEFAULTS = tuple(f'fdd_node:{p.name}={p.default}' for p in FDD_PARAMS)
+_FDD_DEFAULTS = tuple(f'{p.name}={p.default}' for p in FDD_PARAMS)
 #: the controllers' own model of the car, their defaults, which the thesis scenarios replace by
 #: the thesis' law: a physical car runs with these
-_OWN_MODEL = tuple(f'{node}:{p.name}={p.default}' for node, params in (
-    ('yaw_smc_node', hm.MODEL_PARAMS + tuple(p for p in YAW_PARAMS
-                                             if p.name in ('allocation', 'reference.tau'))),
-    ('fdd_node', hm.MODEL_PARAMS)) for p in params)
+_OWN_MODEL = tuple(f'{p.name}={p.default}' for p in (
+    *hm.MODEL_PARAMS, *(p for p in YAW_PARAMS if p.name in ('allocation', 'reference.tau'))))
 #: car → (overrides, has a ride part)
 CARS = {
     'handling': (('model=handling', 'handling.kinematics=thesis', 'handling.combined_slip=pure'),
