@@ -28,7 +28,9 @@ The controller's model is the handling model of its vehicle with the normal load
 accelerations measured from the velocities of this state and the one before; static on a car
 without ride and coupling data, whose handling plant has static loads), the road friction of the
 state (known, as in the thesis) and the slips of ``model.kinematics`` and
-``model.combined_slip`` (the thesis' by default); what the estimate misses (the roll and pitch
+``model.combined_slip`` (by default the car's own: corner slips and the friction ellipse; the
+thesis scenarios set the thesis' slips, pure slip, ``allocation: limit`` and τ = 0.15 s, the
+thesis' law); what the estimate misses (the roll and pitch
 transients, a rough road, an active suspension's moves) is a model error the gain ρ must cover.
 """
 from dataclasses import dataclass
