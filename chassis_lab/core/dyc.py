@@ -30,8 +30,8 @@ without ride and coupling data, whose handling plant has static loads), the road
 state (known, as in the thesis) and the slips of ``model.kinematics`` and
 ``model.combined_slip`` (by default the car's own: corner slips and the friction ellipse; the
 thesis scenarios set the thesis' slips, pure slip, ``allocation: limit`` and τ = 0.15 s, the
-thesis' law); what the estimate misses (the roll and pitch
-transients, a rough road, an active suspension's moves) is a model error the gain ρ must cover.
+thesis' law); what the estimate misses (the roll and pitch transients, a rough road, an active
+suspension's moves) is a model error the gain ρ must cover.
 """
 from dataclasses import dataclass
 
@@ -139,7 +139,7 @@ class SlidingModeYaw:
         self.limit = float(limit)
         self.reliable = reliable
         self.friction_bound = float(friction_bound)
-        self.loads = loads or LoadModel(static=hm.static_loads(params), gain=np.zeros((4, 2)))
+        self.loads = loads or LoadModel.static_only(params)
         self.reset()
 
     def reset(self):

@@ -214,7 +214,7 @@ class WheelFdd:
         self.dt = float(dt)
         self.settings = settings
         self.torque_limit = float(torque_limit)
-        self.loads = loads or LoadModel(static=hm.static_loads(params), gain=np.zeros((4, 2)))
+        self.loads = loads or LoadModel.static_only(params)
         self.reset()
 
     def reset(self):
@@ -444,7 +444,7 @@ def build_fdd(values, vehicle, dt=1e-3):
     cls = WheelFddKernel if enabled() else WheelFdd
     monitor = cls(vehicle.handling, hm.model_slip(values), dt, FddSettings.from_values(values),
                   values.get('torque_limit', math.inf),
-                  load_model(vehicle, values.get('model.loads', 'transfer')))
+                  load_model(vehicle, values['model.loads']))
     return FddObserver(monitor)
 
 

@@ -140,9 +140,8 @@ MODEL_PARAMS = (
 
 def model_slip(values):
     """The :class:`SlipOptions` of a controller's validated values (:data:`MODEL_PARAMS`)."""
-    defaults = {p.name: p.default for p in MODEL_PARAMS}
-    return SlipOptions(**{key: values.get(name, defaults[name]) for key, name in (
-        ('kinematics', 'model.kinematics'), ('combined', 'model.combined_slip'))})
+    return SlipOptions(kinematics=values['model.kinematics'],
+                       combined=values['model.combined_slip'])
 
 
 @dataclass(frozen=True)

@@ -22,12 +22,18 @@ import numpy as np
 from . import handling as hm
 from .jit import jit
 
+
 @dataclass(frozen=True)
 class LoadModel:
     """Static loads and the quasi-static transfer per unit acceleration, wheels fl, fr, rl, rr."""
 
     static: np.ndarray   #: (4,) N
     gain: np.ndarray     #: (4, 2) N per m/s² of (a_x, a_y), body frame (x forward, y left)
+
+    @classmethod
+    def static_only(cls, params):
+        """The static loads of handling parameters ``params``, no transfer."""
+        return cls(static=hm.static_loads(params), gain=np.zeros((4, 2)))
 
 
 def load_model(vehicle, loads='transfer'):
@@ -36,11 +42,10 @@ def load_model(vehicle, loads='transfer'):
     vehicle that can run the full car, the ride model's steady transfer (module docstring)."""
     if loads not in hm.LOADS:
         raise ValueError(f'loads must be one of {hm.LOADS}, not {loads!r}')
-    static = hm.static_loads(vehicle.handling)
-    gain = np.zeros((4, 2))
+    model = LoadModel.static_only(vehicle.handling)
     if loads == 'transfer' and 'full' in vehicle.models():
-        gain = transfer_gain(vehicle)
-    return LoadModel(static=static, gain=gain)
+        model = LoadModel(static=model.static, gain=transfer_gain(vehicle))
+    return model
 
 
 def transfer_gain(vehicle):
@@ -53,7 +58,7 @@ def transfer_gain(vehicle):
     from .ride import HUB, ride_model
     model = ride_model(vehicle.ride)
     inputs = coupling_matrix(model) @ _load_transfer(vehicle.ride, vehicle.coupling,
-                                                               vehicle.handling)
+                                                     vehicle.handling)
     steady = -np.linalg.solve(model.A, inputs)
     return -vehicle.ride.k_t * steady[HUB]
 
