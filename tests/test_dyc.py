@@ -118,7 +118,7 @@ def run(name, controller, *overrides, spy=False):
 
             def command(self, snap, faults=None):
                 torque = law.command(snap, faults)
-                reports.append((snap.t, law.report['sliding']))
+                reports.append((snap.t, dict(law.report)))
                 return torque
         laws['torque'] = Spy()
     snaps = simulate.run(plant, laws, observers=observers)
@@ -130,11 +130,36 @@ def test_sliding_condition_holds_outside_the_boundary_layer():
     model is the plant's there: |d| stays below ρ)."""
     for name in THESIS_RUNS[:2]:
         s, _, _, reports = run(name, 'smc', spy=True)
-        t, sv = np.array(reports).T
+        t = np.array([r[0] for r in reports])
+        sv = np.array([r[1]['sliding'] for r in reports])
         s_dot = np.diff(sv) / np.diff(t)
         outside = np.abs(sv[:-1]) > s.node_values('yaw_smc_node').get('smc.phi', 0.1)
         assert outside.sum() > 50, name                       # the test sees the reaching phase
         assert np.all(sv[:-1][outside] * s_dot[outside] <= -10.0 * np.abs(sv[:-1][outside]) + 1e-9)
+
+
+def test_rho_bounds_the_own_models_error_on_a_flat_road():
+    """The yaw law's model error d = γ̈ − (φ + G·T) (γ̈ the plant's, by central differences; T
+    the wheel torques of the two steps around) on the full car under the defaults, a flat dry
+    road and the sine with dwell, whose steering steps make it the largest of the flat-road
+    runs: |d| ≤ ρ = 50 rad/s³, beyond the thesis' ρ = 5; and ρ + η ≤ Φ/h, the limit of the
+    law's boundary layer at its 1 kHz step (docs/results_dyc.md, ρ)."""
+    from chassis_lab.tools.study import Cell
+    path, overrides, _, _ = Cell('sine_dwell', 'full_lqr', 'flat', 'dry').job(
+        SCENARIOS, 'rsmc', None)
+    s, snaps, _, reports = run(path.stem, 'rsmc', *overrides, 'duration=3.5', spy=True)
+    gains = s.law('rsmc').gains
+    rho, eta, phi_layer = gains.rho, gains.eta, gains.phi
+    h = snaps[1].t - snaps[0].t
+    gamma = snaps.column('h')[:, hm.YAW_RATE]
+    torque = snaps.column('torque')
+    k = np.arange(1, len(reports) - 1)
+    jerk = (gamma[k + 1] - 2.0 * gamma[k] + gamma[k - 1]) / h ** 2
+    model = np.array([reports[i][1]['phi'] + reports[i][1]['G'] @ (0.5 * (torque[i] + torque[i + 1]))
+                      for i in k])
+    error = np.abs(jerk - model)
+    assert 5.0 < error.max() <= rho
+    assert rho + eta <= phi_layer / h
 
 
 @pytest.mark.parametrize('name', THESIS_RUNS + ('iso3888_80kmh', 'j_turn_25ms'))

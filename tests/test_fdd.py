@@ -17,7 +17,10 @@ from conftest import SCENARIOS
 
 MS = 1_000_000
 FAULT_NS = 1500 * MS
-SETTINGS = fdd.FddSettings()
+#: the band an FDD on the static loads needs on the full car (healthy actuators of the full car
+#: look 0.52 to 6.9 times as effective to it; the handling cars' loads are static)
+SETTINGS = fdd.FddSettings(threshold=0.3, band_low=0.25, band_high=10.0, bound='none',
+                           persistence=0.2)
 #: drive left / brake right against a left yaw (a yaw damper), so every wheel works
 YAW_DAMPER = np.array([1.0, -1.0, 1.0, -1.0])
 
@@ -343,3 +346,30 @@ def test_a_model_with_the_cars_own_kinematics_ends_the_false_alarms():
     for case in (FaultCase('rr', 'outage', 1.5), FaultCase('fl', 'degradation:0.5', 1.5)):
         row = run_case(path, own, 'rsmc', case)
         assert row.isolated and 0.03 < row.delay < 0.04     # the scenario's persistence: 30 ms
+
+
+@pytest.mark.parametrize('cls', [fdd.WheelFdd, fdd.WheelFddKernel])
+def test_the_derived_margin_is_the_filtered_bound_of_the_model_error(cls):
+    """Wheels held at fixed slips (f̂_x constant, so no change over a step): the margin settles
+    at the filter's DC gain 1/a times R_w/I_w |f̂_x| δF_z/F_z, the tyre_state force at the static
+    loads; no margin with δF_z = 0 or with the thesis' band ('none')."""
+    p = hm.THESIS_HANDLING
+    v = 20.0
+    omega = np.array([1.01, 0.99, 1.02, 1.0]) * v / p.R_w
+    x = np.zeros(hm.N_STATE)
+    x[hm.VX], x[hm.OMEGA] = v, omega
+    fz = hm.static_loads(p)
+    fx = hm.tyre_state(x, 0.0, fz, np.ones(4), p, hm.THESIS_SLIP).fx
+    assert np.all(np.abs(fx[:3]) > 100.0)
+    default = fdd.FddSettings()
+    settled = p.R_w / p.I_w * np.abs(fx) * default.load_error / fz / default.gain
+    for settings, expected in ((default, settled),
+                               (dataclasses.replace(default, load_error=0.0), np.zeros(4)),
+                               (dataclasses.replace(default, bound='none'), np.zeros(4))):
+        monitor = cls(p, dt=1e-3, settings=settings)
+        for k in range(500):
+            verdict = monitor.update(fdd.Measurements(k * MS, omega, v, 0.0, 0.0, 0.0,
+                                                      np.ones(4)), np.zeros(4))
+        np.testing.assert_allclose(verdict.margin, expected, rtol=1e-9, atol=1e-12)
+        lower, upper = monitor.band(verdict.scale, verdict.margin)
+        np.testing.assert_allclose(upper, settings.threshold + expected, rtol=1e-9)

@@ -29,12 +29,24 @@ def test_the_transfer_balances_the_inertial_moments():
 
 def test_a_handling_car_or_static_loads_have_no_transfer():
     for model in (loads.load_model(load_vehicle('dyc_thesis')),
+                  loads.load_model(load_vehicle('dyc_thesis'), 'suspension'),
                   loads.load_model(load_vehicle('limousine'), 'static')):
-        assert not model.gain.any()
+        assert not (model.gain.any() or model.ride.any() or model.force.any())
     model = loads.load_model(load_vehicle('dyc_thesis'))
     np.testing.assert_array_equal(model.static, hm.static_loads(load_vehicle('dyc_thesis').handling))
     with pytest.raises(ValueError, match='loads must be one of'):
         loads.load_model(load_vehicle('limousine'), 'measured')
+
+
+def estimates(model, snaps):
+    """The estimator's loads (N, 4) of ``model`` at each snapshot of a run, as the controllers
+    take them."""
+    lc, state, out = model.constants(), np.zeros(loads.N_LOAD_STATE), np.empty((len(snaps), 4))
+    for k, snap in enumerate(snaps):
+        h = snap.t - snaps[k - 1].t if k else 1.0
+        loads.estimate_loads(lc, state, k == 0, h, snap.h[hm.VX], snap.h[hm.VY],
+                             snap.h[hm.YAW_RATE], *loads.ride_inputs(snap), out[k])
+    return out
 
 
 def test_the_estimate_is_the_full_cars_loads_in_a_settled_turn():
@@ -45,11 +57,33 @@ def test_the_estimate_is_the_full_cars_loads_in_a_settled_turn():
         'handling.combined_slip=ellipse'])
     _, snaps = run_offline(scenario)
     model = loads.load_model(scenario.vehicle)
-    prev, snap = snaps[-2], snaps[-1]
-    a_x, a_y = loads.accelerations(prev.h[hm.VX], prev.h[hm.VY], snap.h[hm.VX], snap.h[hm.VY],
-                                   snap.h[hm.YAW_RATE], snap.t - prev.t)
-    estimate = np.empty(4)
-    loads.estimated_loads(model.static, model.gain, a_x, a_y, estimate)
-    assert a_y > 5.0
+    estimate = estimates(model, snaps[-2:])[-1]
+    snap = snaps[-1]
+    assert snap.h[hm.VX] * snap.h[hm.YAW_RATE] > 5.0
     np.testing.assert_allclose(estimate, snap.tyre_load, rtol=0.01)
     assert np.max(np.abs(model.static / snap.tyre_load - 1.0)) > 0.10
+
+
+def test_the_suspension_balance_is_the_loads_on_a_rough_road():
+    """Full car with LQR, ISO 8608 class D, end stops and a tyre that leaves the ground, J-turn
+    under RSMC: the wheels' force balance from the ride state gives each tyre's load (the
+    plant's, which the estimator never reads) within 1 % of the static load rms, also where a
+    wheel is in the air, while the steady transfer of the accelerations is 15 % off or more."""
+    scenario = Scenario(SCENARIOS / 'j_turn_25ms.yaml', [
+        'model=full', 'vehicle=limousine', 'chassis_lab:controllers=lqr,rsmc', 'duration=4',
+        'handling.combined_slip=ellipse', 'road.type=iso8608', 'road.iso8608.class=D',
+        'road.iso8608.seed=5', 'ride.tyre_contact=unilateral', 'ride.end_stops=true'])
+    _, snaps = run_offline(scenario)
+    truth = snaps.column('tyre_load')
+    # the estimate over a step is its mean load; compare from the second snapshot on
+    mean = 0.5 * (truth[1:] + truth[:-1])
+    model = loads.load_model(scenario.vehicle, 'suspension', end_stops=True)
+    static = model.static
+    error = estimates(model, snaps)[1:] - mean
+    rms = np.sqrt((error ** 2).mean(axis=0))
+    assert np.all(rms < 0.01 * static), rms
+    airborne = mean.min(axis=1) <= 0.0
+    assert airborne.any()
+    assert np.abs(error[airborne]).max() < 0.05 * static.min()
+    transfer = estimates(loads.load_model(scenario.vehicle), snaps)[1:] - mean
+    assert np.all(np.sqrt((transfer ** 2).mean(axis=0)) > 0.15 * static)

@@ -140,7 +140,9 @@ def test_the_cases_exercise_what_they_claim():
     (_, laws, _, _, observers), _ = _both(*RUNS['the whole graph: full car, LQR + RSMC + FDD'])
     since = observers['faults'].verdict.since
     assert since[:3] == (None,) * 3 and 2.5e9 < since[3] < 4e9      # after the onset, in the run
-    assert laws['suspension'].saturated >= 0 and laws['torque'].saturated > 0
+    # the FDD's loads are the suspension's estimate, far from the static ones
+    monitor = observers['faults'].fdd
+    assert np.max(np.abs(monitor._f_hat[4:8] / monitor.loads.static - 1.0)) > 0.05
 
 
 def test_a_diverging_run_fails_as_stepping_does():

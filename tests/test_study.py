@@ -27,7 +27,7 @@ def test_cells_put_rough_roads_only_under_the_car_that_feels_them():
     path, overrides, law, _ = cells[-1].job(SCENARIOS, 'rsmc', FaultCase())
     assert path.name == 'j_turn_25ms.yaml' and law == 'rsmc'
     assert {'model=full', 'road.iso8608.class=C', 'road.iso8608.seed=3', 'road.mu_right=0.3',
-            'fdd.threshold=0.3', 'model.kinematics=corner'} <= set(overrides)
+            'fdd.bound=derived', 'model.kinematics=corner', 'smc.rho=50.0'} <= set(overrides)
     # a study's own --set of a name the car sets comes later and wins, on both controllers
     from chassis_lab.config import Scenario
     path, overrides, _, _ = cells[-1].job(SCENARIOS, 'rsmc', FaultCase(),

@@ -37,6 +37,10 @@ TORQUE_LIMIT_PARAM = Param('torque_limit', 1000.0, 'wheel torque saturation per 
 BETA_MAX_PARAM = Param('beta_max', 0.1745, "side-slip limit of the road: 0.1745 rad dry, 0.0698 rad "
                        "packed snow (the DYC thesis'); the reference keeps β within it, metrics "
                        'count the time beyond it', 'rad', 0.0, 1.6, lo_open=True)
+END_STOPS_PARAM = Param('ride.end_stops', False, "progressive bump and rebound stops at the "
+                        "vehicle's bump_stop_travel / rebound_stop_travel (not in the thesis' "
+                        "linear model); the controllers' 'suspension' loads count them: set it "
+                        "for every node ('/**')")
 
 NEWEST_STATE_PARAM = Param(
     'newest_state_only', False, 'answer only the newest vehicle/state waiting, the older ones '
@@ -172,7 +176,8 @@ class ControllerSpec:
 
 
 YAW_PARAMS = (*dyc.yaw_params(VEHICLE_PARAM, TORQUE_LIMIT_PARAM, BETA_MAX_PARAM,
-                              REFERENCE_PARAMS), NEWEST_STATE_PARAM, RECORDERS_PARAM)
+                              REFERENCE_PARAMS), END_STOPS_PARAM, NEWEST_STATE_PARAM,
+              RECORDERS_PARAM)
 
 CONTROLLERS = {
     **{law: ControllerSpec(node=SUSPENSION_NODE, topic=SUSPENSION_TOPIC, schema=SUSPENSION_PARAMS,
@@ -196,8 +201,8 @@ class ObserverSpec:
     build: object     #: build(validated node values, Vehicle) -> observer with .update(snapshot, commands)
 
 
-FDD_PARAMS_NODE = (VEHICLE_PARAM, TORQUE_LIMIT_PARAM, *hm.MODEL_PARAMS, *fdd.FDD_PARAMS,
-                   NEWEST_STATE_PARAM,
+FDD_PARAMS_NODE = (VEHICLE_PARAM, TORQUE_LIMIT_PARAM, *hm.MODEL_PARAMS, END_STOPS_PARAM,
+                   *fdd.FDD_PARAMS, NEWEST_STATE_PARAM,
                    RECORDERS_PARAM,
                    Param('command_wait', True, 'lockstep: answer state k only with the torque '
                          'command of state k-1, however late it comes (runs repeat bit for bit); '

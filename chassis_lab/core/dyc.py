@@ -24,14 +24,19 @@ snapshot to four wheel torques, N·m, drive positive).
   T_r = −G_r⁺ [φ + G_n û_n − γ̈_d + c·ė + (ρ + η)·sat(s/Φ)]. Plain SMC keeps using all four.
 
 The controller's model is the handling model of its vehicle with the normal loads of
-``model.loads`` (``loads.load_model``: by default static plus the steady load transfer of the
-accelerations measured from the velocities of this state and the one before; static on a car
-without ride and coupling data, whose handling plant has static loads), the road friction of the
-state (known, as in the thesis) and the slips of ``model.kinematics`` and
-``model.combined_slip`` (by default the car's own: corner slips and the friction ellipse; the
-thesis scenarios set the thesis' slips, pure slip, ``allocation: limit`` and τ = 0.15 s, the
-thesis' law); what the estimate misses (the roll and pitch transients, a rough road, an active
-suspension's moves) is a model error the gain ρ must cover.
+``model.loads`` (``loads.load_model``: by default each wheel's force balance from the
+suspension's measured state; static on a car without ride and coupling data, whose handling
+plant has static loads), the road friction of the state (known, as in the thesis) and the slips
+of ``model.kinematics`` and ``model.combined_slip`` (by default the car's own: corner slips and
+the friction ellipse; the thesis scenarios set the thesis' slips, pure slip, ``allocation:
+limit``, τ = 0.15 s and ρ = 5 rad/s³, the thesis' law).
+
+ρ (``smc.rho``, 50 rad/s³) is sized from the model error d = γ̈ − (φ + G·T): outside the
+boundary layer s·ṡ ≤ −η|s| holds where |d| ≤ ρ, and inside it the 1 kHz law closes
+ṡ = d − (ρ + η) s/Φ without overshoot only for (ρ + η) h/Φ ≤ 1, i.e. ρ ≤ Φ/h − η = 90 rad/s³.
+On a flat road |d| stays within 36 rad/s³ under the defaults (tests/test_dyc.py); the loads'
+changes on a rough road (∂γ̇/∂F_z·Ḟ_z, which the model holds over a step) exceed any ρ the
+discrete law can take, and the boundary layer averages them (docs/results_dyc.md, ρ).
 """
 from dataclasses import dataclass
 
@@ -39,9 +44,9 @@ import numpy as np
 
 from . import handling as hm
 from . import tyre
-from .loads import LoadModel, accelerations, estimated_loads, load_model
+from .loads import LoadModel, N_LOAD_STATE, estimate_loads, load_model, ride_inputs
 from .params import Param
-from .ride import GRAVITY
+from .ride import GRAVITY, N_DOF
 from . import yaw_kernel as yk
 from .run_kernel import LAW_SLIDING, ZERO_LAW
 
@@ -140,11 +145,13 @@ class SlidingModeYaw:
         self.reliable = reliable
         self.friction_bound = float(friction_bound)
         self.loads = loads or LoadModel.static_only(params)
+        self._load_constants = self.loads.constants()
         self.reset()
 
     def reset(self):
         self.saturated = 0
-        self.last = None          #: (stamp, steering angle, v_x, v_y) of the previous state
+        self.last = None          #: (stamp, steering angle) of the previous state
+        self._load_state = np.zeros(N_LOAD_STATE)
         self.reference.reset()
         self.report = {}          #: what the last command was made of (for dyc/yaw_moment)
 
@@ -154,14 +161,13 @@ class SlidingModeYaw:
         if self.last is not None and snapshot.stamp_ns <= self.last[0]:
             self.reset()
         h, steer = snapshot.h, snapshot.steer
-        last = self.last or (snapshot.stamp_ns - 1_000_000_000, steer, h[hm.VX], h[hm.VY])
+        last = self.last or (snapshot.stamp_ns - 1_000_000_000, steer)
         step = (snapshot.stamp_ns - last[0]) * 1e-9
         rate = (steer - last[1]) / step
         fz = np.empty(4)
-        estimated_loads(self.loads.static, self.loads.gain,
-                        *accelerations(last[2], last[3], h[hm.VX], h[hm.VY], h[hm.YAW_RATE], step),
-                        fz)
-        self.last = (snapshot.stamp_ns, steer, h[hm.VX], h[hm.VY])
+        estimate_loads(self._load_constants, self._load_state, self.last is None, step,
+                       h[hm.VX], h[hm.VY], h[hm.YAW_RATE], *ride_inputs(snapshot), fz)
+        self.last = (snapshot.stamp_ns, steer)
         gamma_d, gamma_d_dot, gamma_d_ddot = self._reference(snapshot)
         gamma_dot, phi, G = self.dynamics.yaw_terms(h, steer, rate, fz, snapshot.mu)
         g = self.gains
@@ -212,18 +218,20 @@ class SlidingModeYawKernel(SlidingModeYaw):
                  friction_bound=0.0, loads=None, allocation='friction'):
         self._ls, self._rs = np.zeros(yk.N_LAW), np.zeros(yk.N_REFERENCE)
         self._out, self._G = np.zeros(yk.N_OUT), np.zeros(4)
-        self._inputs = (np.zeros(hm.N_STATE), np.zeros(4), np.zeros(4), np.zeros(4))
+        self._inputs = (np.zeros(hm.N_STATE), np.zeros(4), np.zeros(4), np.zeros(4),
+                        np.zeros(2 * N_DOF), np.zeros(4))
         self._rc = reference.kernel_constants()
         super().__init__(params, dynamics, reference, gains, limit, reliable, friction_bound,
                          loads, allocation)
-        self._lc = np.array([gains.c, gains.phi, gains.rho + gains.eta, limit, float(reliable),
-                             friction_bound, *self.loads.static, *self.loads.gain.ravel(),
-                             ALLOCATIONS.index(allocation)], dtype=float)
+        self._lc = np.concatenate([[gains.c, gains.phi, gains.rho + gains.eta, limit,
+                                    float(reliable), friction_bound,
+                                    ALLOCATIONS.index(allocation)], self._load_constants])
         # numba loads (or compiles) the kernel now, not at a real-time run's first state
         idle = np.zeros(4)
         yk.smc_command(self._ls.copy(), self._lc, self._rs.copy(), self._rc,
-                       hm.straight_running(params, 20.0), 0.0, 0.0, np.ones(4), 0.0, idle, idle,
-                       True, dynamics._c, dynamics._w.copy(), np.zeros(4), np.zeros(yk.N_OUT))
+                       hm.straight_running(params, 20.0), np.zeros(2 * N_DOF), idle, 0.0, 0.0,
+                       np.ones(4), 0.0, idle, idle, True, dynamics._c, dynamics._w.copy(),
+                       np.zeros(4), np.zeros(yk.N_OUT))
 
     def reset(self):
         super().reset()
@@ -233,11 +241,12 @@ class SlidingModeYawKernel(SlidingModeYaw):
         ls = self._ls
         if ls[yk.L_STARTED] and snapshot.stamp_ns <= ls[yk.L_STAMP]:
             self.reset()
-        h, mu, alarm, delivered = self._inputs    # the kernel's own float64 buffers
+        h, mu, alarm, delivered, x, u = self._inputs    # the kernel's own float64 buffers
         h[:], mu[:] = snapshot.h, snapshot.mu
+        x[:], u[:] = ride_inputs(snapshot)
         if faults is not None:
             alarm[:], delivered[:] = faults.alarm, faults.delivered
-        yk.smc_command(ls, self._lc, self._rs, self._rc, h, float(snapshot.steer),
+        yk.smc_command(ls, self._lc, self._rs, self._rc, h, x, u, float(snapshot.steer),
                        float(snapshot.stamp_ns), mu, float(snapshot.brake), alarm, delivered,
                        faults is not None, self.dynamics._c, self.dynamics._w, self._G,
                        self._out)
@@ -291,7 +300,8 @@ def yaw_params(vehicle_param, torque_limit_param, beta_max_param, reference_para
               lo_open=True),
         Param('smc.phi', 0.1, 'boundary layer Φ of sat(s/Φ) (the thesis\')', 'rad/s²', 0.0, 1e3,
               lo_open=True),
-        Param('smc.rho', 5.0, 'bound ρ on the model error |d| the law must overcome', 'rad/s³',
+        Param('smc.rho', 50.0, "bound ρ on the model error |d| the law must overcome (the "
+              "thesis': 5; docs/results_dyc.md, the derivation)", 'rad/s³',
               0.0, 1e6),
         *reference_params,
         Param('reference.friction_bound', 0.85, "cap the reference at this times mu g / v, the "
@@ -320,4 +330,5 @@ def build_yaw_law(values, vehicle, dt=1e-3):
     law = SlidingModeYawKernel if compiled else SlidingModeYaw
     return law(p, dynamics, reference, gains, values['torque_limit'],
                reliable=values['law'] == 'rsmc', friction_bound=values['reference.friction_bound'],
-               loads=load_model(vehicle, values['model.loads']), allocation=values['allocation'])
+               loads=load_model(vehicle, values['model.loads'], values['ride.end_stops']),
+               allocation=values['allocation'])

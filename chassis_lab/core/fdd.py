@@ -7,9 +7,9 @@ plus (beyond the thesis) an estimate of each actuator's remaining effectiveness 
 What the FDD sees (:func:`measurements`): the wheel speeds ω, v_x, v_y, the yaw rate, the
 steering angle and the road friction μ (known, as in the thesis), and nothing else of the plant.
 f̂_x is the tyre model (``handling.tyre_state``, the slips of ``model.*``) at the measured state
-on the ESTIMATED normal loads of ``model.loads`` (``loads.load_model``: the static loads plus the
-steady load transfer of the accelerations measured from this measurement's velocities and the
-previous one's; the static loads alone on a car without ride and coupling data); T is the
+on the ESTIMATED normal loads of ``model.loads`` (``loads.load_model``: by default each wheel's
+force balance from the suspension's measured state over the step from the previous measurement
+to this one; the static loads on a car without ride and coupling data); T is the
 torque COMMANDED for the step, never the applied one (the plant's ``torque`` and ``tyre_load``
 are not read).
 
@@ -26,18 +26,42 @@ no equation error. Where the actuator delivers T_d instead of T_k and f̂_x is t
 e_k = (T_d − T_k)/I_w exactly, so r = c_d − c with c (rad/s) the same filter of T_k/I_w: an
 outage gives r = −c, an actuator at effectiveness ε gives r = (ε − 1) c. Where the loads are not
 the estimated ones (a full car's roll and pitch transients, a rough road, an active suspension
-moving the roll moment between the axles), f̂_x is wrong and a healthy actuator looks like one of
-a different effectiveness; the band below allows for that.
+moving the roll moment between the axles, wherever the estimate misses), f̂_x is wrong and a
+healthy actuator looks like one of a different effectiveness; the band below allows for that.
 
-Alarm rule: the residual must stay inside a band around 0 set by the command's own scale c,
+Alarm rule: the residual must stay inside a band around 0 set by the command's own scale c and
+by the model's error bound m,
 
-    min((ε_lo − 1) c, (ε_hi − 1) c) − J  ≤  r  ≤  max((ε_lo − 1) c, (ε_hi − 1) c) + J,
+    min((ε_lo − 1) c, (ε_hi − 1) c) − J − m  ≤  r  ≤  max((ε_lo − 1) c, (ε_hi − 1) c) + J + m,
 
 i.e. an actuator that looks as effective as anything within [ε_lo, ε_hi] (``fdd.band_low``,
-``fdd.band_high``) is healthy, J (``fdd.threshold``) covering what does not scale with the
-command. With ε_lo = ε_hi = 1 it is the thesis' |r| ≤ J. A residual outside the band for
-``fdd.persistence`` (from the stamp of its first sample outside, every sample in between
-outside) raises the wheel's alarm. Alarms LATCH: a wheel that alarmed stays failed, with the
+``fdd.band_high``, 1 and 1 by default) is healthy, J (``fdd.threshold``) covering what the bound
+does not. With ε_lo = ε_hi = 1 and m = 0 (``fdd.bound: none``) it is the thesis' |r| ≤ J.
+
+The margin m (``fdd.bound: derived``, the default) is derived from the model, not tuned: a
+healthy wheel's equation error is R_w (f_x − f̄)/I_w, so its residual is bounded by the same
+filter of a bound on |f_x − f̄|, the sum of two terms, per step from f̂_k to f̂_k+1 at the loads
+F̂_z of the step's end (:meth:`WheelFdd.error_rate`):
+
+- ½|f̂_k+1 − f̂_k|: f̂_x is held at the mean of its two ends; where the force moves monotonically
+  over the step, the true mean lies between them, at most half their difference from the mean
+  (large where a wheel's slip moves fast: braking, spinning up, a tyre at its peak);
+- |f̂_k+1| δF_z/F̂_z: the loads' error δF_z (``fdd.load_error``, 100 N: the ``suspension``
+  estimate's error bound, which it keeps within on a class D road with wheels in the air,
+  tests/test_loads.py) through the tyre's load sensitivity, to first order f_x/F_z (a tyre whose
+  force scales with its load).
+
+m grows with slip and with the force's rate of change, where the model is least sure, and is
+small where a tyre rolls freely. With the loads of ``transfer`` or ``static`` on the full car
+the loads' error is thousands of newtons, beyond this bound: ``fdd.load_error`` must then be
+raised, or the wide band of the effectiveness ratios used (e.g. [0.25, 10], J = 0.3 rad/s,
+0.2 s, ``fdd.bound: none``: the tuning of an FDD on the static loads, docs/results_dyc.md).
+Below ``fdd.min_speed`` (2 m/s) no residual counts as outside: the slips divide by speeds
+floored at 1 m/s and a stopped car holds its wheels in its brakes, where the wheel's equation
+says nothing of its actuator.
+
+A residual outside the band for ``fdd.persistence`` (from the stamp of its first sample outside,
+every sample in between outside) raises the wheel's alarm. Alarms LATCH: a wheel that alarmed stays failed, with the
 stamp it alarmed at, until :meth:`WheelFdd.reset` (a failed actuator is not trusted again on
 the strength of a quiet residual, e.g. the wheel the reliable SMC stops commanding).
 Isolation: each wheel's residual depends on its own actuator's torque only (f̂_x is computed
@@ -73,27 +97,16 @@ actuators' known limit, plus the driver's brake, which acts on its own path besi
 (:func:`demand`). The brake is taken as −torque, against a wheel turning forwards: the FDD is for
 a car driving forwards. :class:`FddObserver` (:func:`build_fdd`) does this for a run.
 
-Tuning (:data:`FDD_PARAMS`), made on the static loads (before the load estimate), from the
-fault-free runs of the dry and snow lane changes, the
-μ-split braking, ISO 3888-1, the J-turn and the full car's ISO 3888-1 on a class C road, each
-with no torque and with a stand-in yaw damper (T = clip(±1000 N·m·s × γ, ±400 N·m) + 30 N·m):
-on the handling model (static loads, so f̂_x is the plant's force) max |r| ≤ 0.015 rad/s (the
-μ-split's locking wheels; ≤ 0.003 elsewhere); the full car gives 0.127 rad/s with no torque and
-with torque up to 30 rad/s, healthy wheels looking 0.52 to 6.9 times as effective (J = 0.3).
-Hence a = 50 1/s (τ = 20 ms: the full car needs J ≥ 0.22 at a = 20 and the torque an outage
-must have to be seen, a I_w J/ε_lo, grows with a), J = 0.3 rad/s (2.4 × 0.127),
-[ε_lo, ε_hi] = [0.25, 10] (1.5 × the fault-free distances from 1, 0.48 and 5.9, rounded out),
-so a steady command above a I_w J/ε_lo = 36 N·m is enough to detect its outage; persistence
-0.2 s: under the sliding-mode controllers the full car on class C and D roads (four roads)
-left this band for up to ~0.1–0.2 s where a wheel leaves the ground or the loads swing (30 ms
-and 0.1 s raised false alarms there, 0.2 s none). An outage at a steady scale c alarms
-−ln(ε_lo − J/|c|)/a + persistence after it (+1–2 steps). The handling scenarios, whose plant
-has the FDD's own static loads (max |r| 0.015 rad/s), set the thesis' rule instead:
-[ε_lo, ε_hi] = [1, 1], J = 0.05 rad/s, persistence 30 ms (their fdd_node sections): an outage
-there alarms about 31 ms after it. The estimate: window 0.25 s, min_torque 20 N·m, min_time
-20 ms.
+Defaults (:data:`FDD_PARAMS`): a = 50 1/s (τ = 20 ms), J = 0.05 rad/s and persistence 30 ms
+(the thesis' rule, which its handling scenarios keep with ``fdd.bound: none``: their plant is
+the model, fault-free residuals stay below 0.015 rad/s), [ε_lo, ε_hi] = [1, 1] and the derived
+margin. Under the yaw law on the full car with the ``suspension`` loads, healthy residuals stay
+within about 0.09 rad/s in every fault-free cell of the study (one seed), the margin covers them
+at every step (its largest values, a few rad/s, come under braking and on rough roads), and an outage at a steady
+scale c alarms −ln(1 − (J + m)/|c|)/a + persistence after it (+1–2 steps). The estimate: window
+0.25 s, min_torque 20 N·m, min_time 20 ms.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 
 import numpy as np
@@ -101,23 +114,34 @@ import numpy as np
 from . import handling as hm
 from . import yaw_kernel as yk
 from .jit import enabled
-from .loads import LoadModel, accelerations, estimated_loads, load_model
+from .loads import LoadModel, N_LOAD_STATE, estimate_loads, load_model, ride_inputs
 from .params import Param, validate
+from .ride import N_DOF
 
+#: how the residual's band allows for the model's error (module docstring)
+BOUNDS = ('derived', 'none')
 #: what the FDD reads of a plant snapshot (see :func:`measurements`)
-MEASURED = ('stamp_ns', 'omega', 'v_x', 'v_y', 'yaw_rate', 'steer', 'mu')
+MEASURED = ('stamp_ns', 'omega', 'v_x', 'v_y', 'yaw_rate', 'steer', 'mu', 'ride', 'force')
 
 FDD_PARAMS = (
     Param('fdd.gain', 50.0, 'observer gain a of dz/dt = -a (z - w) + (T - R_w fx)/I_w', '1/s',
           0.0, 1e5, lo_open=True),
-    Param('fdd.threshold', 0.3, 'residual band half-width J not scaled by the command', 'rad/s',
+    Param('fdd.threshold', 0.05, 'residual band half-width J not scaled by the command', 'rad/s',
           0.0, 1e4, lo_open=True),
-    Param('fdd.band_low', 0.25, 'lowest effectiveness a healthy actuator may seem to have (1: the '
+    Param('fdd.band_low', 1.0, 'lowest effectiveness a healthy actuator may seem to have (1: the '
           "thesis' fixed threshold)", '', 0.0, 1.0),
-    Param('fdd.band_high', 10.0, 'highest effectiveness a healthy actuator may seem to have',
+    Param('fdd.band_high', 1.0, 'highest effectiveness a healthy actuator may seem to have',
           '', 1.0, 1e6),
-    Param('fdd.persistence', 0.2, 'time the residual must stay outside its band to alarm', 's',
+    Param('fdd.bound', 'derived', "'derived': the band widens by the residual the model's error "
+          "bound can make (its loads' error fdd.load_error, its tyre force's change over a "
+          "step); 'none': the band alone (the thesis')", choices=BOUNDS),
+    Param('fdd.load_error', 100.0, "bound on the error of the model's normal loads (the "
+          "'suspension' estimate's)", 'N', 0.0, 1e5),
+    Param('fdd.persistence', 0.03, 'time the residual must stay outside its band to alarm', 's',
           0.0, 10.0),
+    Param('fdd.min_speed', 2.0, 'below this forward speed no residual counts as outside its band '
+          '(the slips divide by speeds floored at 1 m/s; a stopped car holds its wheels)', 'm/s',
+          0.0, 100.0),
     Param('fdd.window', 0.25, 'forgetting time constant of the effectiveness estimate', 's', 0.0,
           1e3, lo_open=True),
     Param('fdd.min_torque', 20.0, 'smallest |commanded torque| a step must have to enter the '
@@ -132,10 +156,13 @@ class FddSettings:
     """Tuning of :class:`WheelFdd` (defaults: :data:`FDD_PARAMS`, chosen from fault-free runs)."""
 
     gain: float = 50.0          #: observer gain a, 1/s
-    threshold: float = 0.3      #: J, rad/s
-    band_low: float = 0.25     #: ε_lo, lowest apparent effectiveness of a healthy actuator
-    band_high: float = 10.0     #: ε_hi, highest
-    persistence: float = 0.2    #: s outside the band before the alarm
+    threshold: float = 0.05     #: J, rad/s
+    band_low: float = 1.0       #: ε_lo, lowest apparent effectiveness of a healthy actuator
+    band_high: float = 1.0      #: ε_hi, highest
+    bound: str = 'derived'      #: the band widened by the model's error bound, or 'none'
+    load_error: float = 100.0   #: δF_z, the loads' error bound, N
+    persistence: float = 0.03   #: s outside the band before the alarm
+    min_speed: float = 2.0      #: m/s, below it no residual is outside its band
     window: float = 0.25        #: forgetting time constant of the effectiveness estimate, s
     min_torque: float = 20.0    #: N·m, smallest |T| entering the estimate
     min_time: float = 0.02      #: s of usable steps before the estimate is valid
@@ -159,14 +186,20 @@ class Measurements:
     yaw_rate: float        #: rad/s
     steer: float           #: front steering angle, rad
     mu: np.ndarray         #: road friction under each wheel
+    #: ride state (14): suspension travel and rates (zeros: no ride part)
+    ride: np.ndarray = field(default_factory=lambda: np.zeros(2 * N_DOF))
+    #: suspension actuator forces applied (4), N (zeros: no ride part)
+    force: np.ndarray = field(default_factory=lambda: np.zeros(4))
 
 
 def measurements(snapshot):
     """The :class:`Measurements` of a plant snapshot: nothing of its applied torque or loads."""
     h = snapshot.h
+    ride, force = ride_inputs(snapshot)
     return Measurements(stamp_ns=int(snapshot.stamp_ns), omega=np.array(h[hm.OMEGA], dtype=float),
                         v_x=float(h[hm.VX]), v_y=float(h[hm.VY]), yaw_rate=float(h[hm.YAW_RATE]),
-                        steer=float(snapshot.steer), mu=np.array(snapshot.mu, dtype=float))
+                        steer=float(snapshot.steer), mu=np.array(snapshot.mu, dtype=float),
+                        ride=np.array(ride), force=np.array(force))
 
 
 def demand(torque, stamp_ns, brake=(0.0, 0), limit=math.inf):
@@ -190,6 +223,8 @@ class Verdict:
     effectiveness: np.ndarray   #: ε estimate (nan before any usable step)
     effectiveness_valid: tuple  #: bool per wheel: ε rests on at least ``min_time`` of steps
     delivered: np.ndarray       #: T̂ through the residual's filter (unit gain), N·m
+    #: m, the residual the model's error bound allows, rad/s (nan: not known, as in fdd/faults)
+    margin: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
 
     @property
     def failed(self):
@@ -215,13 +250,16 @@ class WheelFdd:
         self.settings = settings
         self.torque_limit = float(torque_limit)
         self.loads = loads or LoadModel.static_only(params)
+        self._load_constants = self.loads.constants()
         self.reset()
 
     def reset(self):
         """Forget everything: no alarms, observers restart at the next measurement."""
         self._last = None               # (Measurements, f̂_x) of the previous instant
+        self._load_state = np.zeros(N_LOAD_STATE)
         self.residual = np.zeros(4)
         self.scale = np.zeros(4)
+        self.margin = np.zeros(4)
         self.alarm = np.zeros(4, dtype=bool)
         self.since = (None,) * 4
         self._onset = np.full(4, -1, dtype=np.int64)   # first stamp outside the band, −1: inside
@@ -232,13 +270,13 @@ class WheelFdd:
         self.verdict = self._verdict(0)
 
     def normal_loads(self, meas, prev=None):
-        """The loads (4, N) the model takes at ``meas``: :func:`loads.estimated_loads` of the
-        accelerations since the measurement ``prev`` (None: the first one, Δv = 0)."""
-        prev = prev or meas
-        h = (meas.stamp_ns - prev.stamp_ns) * 1e-9 or 1.0
-        a_x, a_y = accelerations(prev.v_x, prev.v_y, meas.v_x, meas.v_y, meas.yaw_rate, h)
+        """The loads (4, N) the model takes at ``meas``: :func:`loads.estimate_loads` over the
+        step since the measurement ``prev`` (None: the first one), which the estimator's state
+        must hold."""
+        h = 1.0 if prev is None else (meas.stamp_ns - prev.stamp_ns) * 1e-9
         out = np.empty(4)
-        estimated_loads(self.loads.static, self.loads.gain, a_x, a_y, out)
+        estimate_loads(self._load_constants, self._load_state, prev is None, h, meas.v_x,
+                       meas.v_y, meas.yaw_rate, meas.ride, meas.force, out)
         return out
 
     def tyre_force(self, meas, fz=None):
@@ -250,17 +288,18 @@ class WheelFdd:
         fz = self.loads.static if fz is None else fz
         return hm.tyre_state(x, meas.steer, fz, meas.mu, self.params, self.slip).fx
 
-    def band(self, scale):
-        """(lower, upper) bounds of a healthy residual for the command scale c (rad/s)."""
+    def band(self, scale, margin=0.0):
+        """(lower, upper) bounds of a healthy residual for the command scale c and the model's
+        error margin m (rad/s)."""
         s = self.settings
         a, b = (s.band_low - 1.0) * scale, (s.band_high - 1.0) * scale
-        return np.minimum(a, b) - s.threshold, np.maximum(a, b) + s.threshold
+        return np.minimum(a, b) - s.threshold - margin, np.maximum(a, b) + s.threshold + margin
 
-    def outage_visible(self, scale):
+    def outage_visible(self, scale, margin=0.0):
         """Per wheel: whether an outage would leave the healthy band at command scale ``scale``
-        (its residual −c outside :meth:`band`), i.e. whether the command is large enough for the
-        FDD to see the actuator fail: ε_lo |c| > J where ε_lo ≤ 1."""
-        lower, upper = self.band(scale)
+        and margin ``margin`` (its residual −c outside :meth:`band`), i.e. whether the command is
+        large enough for the FDD to see the actuator fail: ε_lo |c| > J + m where ε_lo ≤ 1."""
+        lower, upper = self.band(scale, margin)
         return (-scale < lower) | (-scale > upper)
 
     def update(self, meas, commanded_torque):
@@ -269,7 +308,8 @@ class WheelFdd:
         not later than the previous one starts afresh (a restarted plant)."""
         if self._last is not None and meas.stamp_ns <= self._last[0].stamp_ns:
             self.reset()
-        f_hat = self.tyre_force(meas, self.normal_loads(meas, self._last and self._last[0]))
+        fz = self.normal_loads(meas, self._last and self._last[0])
+        f_hat = self.tyre_force(meas, fz)
         if self._last is None:
             self._last = (meas, f_hat)
             self.verdict = self._verdict(meas.stamp_ns)
@@ -288,13 +328,16 @@ class WheelFdd:
         g = -math.expm1(-s.gain * h) / s.gain
         self.residual = phi * self.residual + g * (rate - model)
         self.scale = phi * self.scale + g * T / p.I_w
+        if s.bound == 'derived':
+            self.margin = phi * self.margin + g * self.error_rate(f_prev, f_hat, fz)
         received = p.I_w * rate + p.R_w * f_mean       # T̂
         self._delivered = phi * self._delivered + (1.0 - phi) * received
         used = (np.abs(T) >= s.min_torque) & ~(braked & (meas.omega <= 0.0))
         sample = np.where(used, [np.full(4, h), T * T, T * received], 0.0)
         self._sums = np.where(used, math.exp(-h / s.window), 1.0) * self._sums + sample
-        lower, upper = self.band(self.scale)
-        outside = (self.residual < lower) | (self.residual > upper)
+        lower, upper = self.band(self.scale, self.margin)
+        outside = (((self.residual < lower) | (self.residual > upper))
+                   & (meas.v_x >= s.min_speed))
         starts = outside & (self._onset < 0)
         self._onset = np.where(outside, np.where(starts, meas.stamp_ns, self._onset), -1)
         self._sums[1][:, starts] = sample[:, starts]
@@ -308,17 +351,27 @@ class WheelFdd:
         self.verdict = self._verdict(meas.stamp_ns)
         return self.verdict
 
-    def _verdict(self, stamp_ns):
-        return self._make_verdict(stamp_ns, self.residual, self.scale, self.alarm, self.since,
-                                  self._sums[0], self._delivered)
+    def error_rate(self, f_prev, f_hat, fz):
+        """The bound (4, rad/s²) on the equation error a healthy wheel's model error makes over
+        a step from tyre forces ``f_prev`` to ``f_hat`` at loads ``fz``: R_w/I_w times
+        ½|f̂_k+1 − f̂_k| + |f̂_k+1| δF_z/F̂_z (module docstring)."""
+        p = self.params
+        sensitivity = np.divide(np.abs(f_hat), fz, out=np.zeros(4), where=fz > 0.0)
+        return p.R_w / p.I_w * (0.5 * np.abs(f_hat - f_prev)
+                                + sensitivity * self.settings.load_error)
 
-    def _make_verdict(self, stamp_ns, residual, scale, alarm, since, sums, delivered):
+    def _verdict(self, stamp_ns):
+        return self._make_verdict(stamp_ns, self.residual, self.scale, self.margin, self.alarm,
+                                  self.since, self._sums[0], self._delivered)
+
+    def _make_verdict(self, stamp_ns, residual, scale, margin, alarm, since, sums, delivered):
         """The :class:`Verdict` of the FDD's state: ``sums`` the estimate's (Σh, ΣT², ΣT T̂)."""
         time, cc, ca = sums
         valid = cc > 0.0
         eps = np.where(valid, ca / np.where(valid, cc, 1.0), np.nan)
         return Verdict(stamp_ns=int(stamp_ns), residual=np.array(residual, dtype=float),
                        scale=np.array(scale, dtype=float),
+                       margin=np.array(margin, dtype=float),
                        alarm=tuple(bool(a) for a in alarm), since=tuple(since),
                        effectiveness=eps,
                        effectiveness_valid=tuple((time >= self.settings.min_time - 1e-12).tolist()),
@@ -335,20 +388,22 @@ class WheelFddKernel(WheelFdd):
                  torque_limit=math.inf, loads=None):
         from .handling_kernel import HandlingKernel
         self._fs, self._f_hat = np.zeros(yk.N_FDD), np.zeros(8)
-        self._inputs = (np.zeros(4), np.zeros(4), np.zeros(4))
+        self._inputs = (np.zeros(4), np.zeros(4), np.zeros(4), np.zeros(2 * N_DOF), np.zeros(4))
         super().__init__(params, slip, dt, settings, torque_limit, loads)
         s = settings
-        self._fc = np.array([s.gain, s.threshold, s.band_low, s.band_high,
-                             round(s.persistence * 1e9), s.window, s.min_torque, s.min_time,
-                             self.torque_limit, params.R_w, params.I_w, *self.loads.static,
-                             *self.loads.gain.ravel()], dtype=float)
+        self._fc = np.concatenate([[s.gain, s.threshold, s.band_low, s.band_high,
+                                    round(s.persistence * 1e9), s.window, s.min_torque,
+                                    s.min_time, self.torque_limit, params.R_w, params.I_w,
+                                    float(s.bound == 'derived'), s.load_error, s.min_speed],
+                                   self._load_constants])
         tyres = HandlingKernel(params, slip, dt)
         self._hc, self._hw = tyres._c, tyres._w
         # numba loads (or compiles) the kernel now, not at a real-time run's first state
         scratch, omega, v = self._fs.copy(), np.full(4, 60.0), 20.0
         for stamp in (0.0, 1e6):
             yk.fdd_update(scratch, self._fc, self._hc, self._hw.copy(), stamp, omega, v, 0.0,
-                          0.0, 0.0, np.ones(4), np.zeros(4), np.zeros(8))
+                          0.0, 0.0, np.ones(4), np.zeros(2 * N_DOF), np.zeros(4), np.zeros(4),
+                          np.zeros(8))
 
     def reset(self):
         fs = self._fs
@@ -360,14 +415,13 @@ class WheelFddKernel(WheelFdd):
         fs = self._fs
         if fs[yk.F_STARTED] and meas.stamp_ns <= fs[yk.F_STAMP]:
             self.reset()
-        omega, mu, torque = self._inputs          # the kernel's own float64 buffers
-        omega[:], mu[:] = meas.omega, meas.mu
+        omega, mu, torque, ride, force = self._inputs   # the kernel's own float64 buffers
+        omega[:], mu[:], ride[:], force[:] = meas.omega, meas.mu, meas.ride, meas.force
         if commanded_torque is not None:
             torque[:] = commanded_torque
         yk.fdd_update(fs, self._fc, self._hc, self._hw, float(meas.stamp_ns), omega,
-                      float(meas.v_x),
-                      float(meas.v_y), float(meas.yaw_rate), float(meas.steer), mu, torque,
-                      self._f_hat)
+                      float(meas.v_x), float(meas.v_y), float(meas.yaw_rate), float(meas.steer),
+                      mu, ride, force, torque, self._f_hat)
         self.verdict = self._verdict(meas.stamp_ns)
         return self.verdict
 
@@ -377,7 +431,8 @@ class WheelFddKernel(WheelFdd):
         def part(at):
             return fs[at:at + 4]
         return self._make_verdict(
-            stamp_ns, part(yk.F_RESIDUAL), part(yk.F_SCALE), part(yk.F_ALARM) != 0.0,
+            stamp_ns, part(yk.F_RESIDUAL), part(yk.F_SCALE), part(yk.F_MARGIN),
+            part(yk.F_ALARM) != 0.0,
             (None if t < 0.0 else int(t) for t in part(yk.F_SINCE)),
             fs[yk.F_SUMS:yk.F_SUMS + 12].reshape(3, 4), part(yk.F_DELIVERED))
 
@@ -444,7 +499,7 @@ def build_fdd(values, vehicle, dt=1e-3):
     cls = WheelFddKernel if enabled() else WheelFdd
     monitor = cls(vehicle.handling, hm.model_slip(values), dt, FddSettings.from_values(values),
                   values.get('torque_limit', math.inf),
-                  load_model(vehicle, values['model.loads']))
+                  load_model(vehicle, values['model.loads'], values['ride.end_stops']))
     return FddObserver(monitor)
 
 

@@ -122,7 +122,7 @@ class SlipOptions:
 THESIS_SLIP = SlipOptions()
 
 #: the normal loads a controller's model may take (``loads.load_model``)
-LOADS = ('transfer', 'static')
+LOADS = ('transfer', 'suspension', 'static')
 
 #: a controller's own model of the car (yaw_smc_node, fdd_node): slips and normal loads, by
 #: default the car's own (the thesis scenarios set the thesis' slips)
@@ -132,9 +132,11 @@ MODEL_PARAMS = (
           "(the CG speed in every slip ratio)", choices=KINEMATICS),
     Param('model.combined_slip', 'ellipse', "the controller's tyre: 'ellipse' (a braking tyre "
           "loses cornering force) or 'pure' slip (the thesis')", choices=tyre.COMBINED),
-    Param('model.loads', 'transfer', "normal loads of the controller's model: 'transfer' (static "
-          "plus the steady load transfer of the accelerations measured from the velocities; a "
-          "car without ride and coupling data has none) or 'static'", choices=LOADS),
+    Param('model.loads', 'suspension', "normal loads of the controller's model: 'transfer' (static "
+          "plus the steady load transfer of the accelerations measured from the velocities), "
+          "'suspension' (each wheel's force balance from the measured suspension state and "
+          "actuator forces) or 'static'; a car without ride and coupling data has static loads",
+          choices=LOADS),
 )
 
 

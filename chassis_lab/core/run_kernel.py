@@ -118,11 +118,12 @@ def fdd_arrays(form):
 
 
 @jit
-def _yaw_and_fdd(yaw, use_fdd, fdd, k, stamp, h, steer, mu, brake_now, torque_cmd):
+def _yaw_and_fdd(yaw, use_fdd, fdd, k, stamp, h, x, u, steer, mu, brake_now, torque_cmd):
     """The yaw law's torque for snapshot k into ``torque_cmd`` (returns how many wheels it holds
     at the limit), after the FDD (``use_fdd``) has taken snapshot k with what was asked of the
     actuators over the step before (``FddObserver.update``), the law reading the FDD's verdict
-    of that step before, as ``simulate.run`` gives it."""
+    of that step before, as ``simulate.run`` gives it; ``x``, ``u`` the ride state and the
+    actuator forces of snapshot k (``loads.ride_inputs``)."""
     ls, lc, rs, rcr, yc, yw, G, out = yaw
     fs, fc, hc, hw, work = fdd
     verdict, fdd_demand = work[W_ALARM:W_ALARM + 8], work[W_DEMAND:W_DEMAND + 4]
@@ -130,14 +131,14 @@ def _yaw_and_fdd(yaw, use_fdd, fdd, k, stamp, h, steer, mu, brake_now, torque_cm
         for c in range(4):
             verdict[c] = fs[yk.F_ALARM + c]
             verdict[4 + c] = fs[yk.F_DELIVERED + c]
-        yk.fdd_update(fs, fc, hc, hw, stamp, h[3:7], h[0], h[1], h[2], steer, mu, fdd_demand,
-                      work[W_F_HAT:W_F_HAT + 8])
+        yk.fdd_update(fs, fc, hc, hw, stamp, h[3:7], h[0], h[1], h[2], steer, mu, x, u,
+                      fdd_demand, work[W_F_HAT:W_F_HAT + 8])
     at_limit = 0
     if ls.shape[0] == 0:
         for c in range(4):
             torque_cmd[c] = 0.0
     else:
-        yk.smc_command(ls, lc, rs, rcr, h, steer, stamp, mu, brake_now, verdict[:4],
+        yk.smc_command(ls, lc, rs, rcr, h, x, u, steer, stamp, mu, brake_now, verdict[:4],
                        verdict[4:], use_fdd and k > 0, yc, yw, G, out)
         for c in range(4):
             torque_cmd[c] = out[yk.O_TORQUE + c]
@@ -171,7 +172,7 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, yaw, use_fdd, f
         mu[c] = mu_col[k, c]
     steer = steer_col[k]
     u_cmd, t_cmd, scratch, x_next = np.empty(4), np.empty(4), np.empty(4), np.empty(pk.N_RIDE)
-    t_wheel, b_cmd = np.zeros(4), np.empty(4)
+    t_wheel, b_cmd, u_now = np.zeros(4), np.empty(4), np.zeros(4)
     law, x, h = laws[0], s[pk.S_X:pk.S_X + pk.N_RIDE], s[pk.S_H:pk.S_H + pk.N_HANDLING]
     w0, linear = s[pk.S_ROAD:pk.S_ROAD + 4], pk.linear_matrix(rc)
     while k < k_end:
@@ -181,8 +182,11 @@ def run_steps(k, k_end, laws, gains, law_counts, actuators, log, yaw, use_fdd, f
         _actuate(u_cmd, u_limit, u_faults, u_starts, u_stuck, u_applied, u_counts, stamp, scratch)
         if model != 0:
             brake_now = pedal[0] if stamp >= pedal[1] else 0.0
-            law_counts[1] += _yaw_and_fdd(yaw, use_fdd, fdd, k, float(stamp), h, steer, mu,
-                                          brake_now, t_cmd)
+            if model == 1:          # snapshot k's: applied over the step that ended there
+                for c in range(4):
+                    u_now[c] = u_col[k, c]
+            law_counts[1] += _yaw_and_fdd(yaw, use_fdd, fdd, k, float(stamp), h, x, u_now, steer,
+                                          mu, brake_now, t_cmd)
             _actuate(t_cmd, t_limit, t_faults, t_starts, t_stuck, t_applied, t_counts, stamp,
                      scratch)
             for c in range(4):

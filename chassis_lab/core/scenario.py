@@ -3,8 +3,8 @@ set of them becomes a road, a driver, faults and a plant."""
 from dataclasses import replace
 import math
 
-from .controllers import (BETA_MAX_PARAM, COMMAND_KINDS, FORCE_LIMIT_PARAM, TORQUE_LIMIT_PARAM,
-                          VEHICLE_PARAM)
+from .controllers import (BETA_MAX_PARAM, COMMAND_KINDS, END_STOPS_PARAM, FORCE_LIMIT_PARAM,
+                          TORQUE_LIMIT_PARAM, VEHICLE_PARAM)
 from .drivers import DRIVER_PARAMS, build_course, build_driver, build_path
 from .faults import Actuators, parse_faults
 from .metrics import Trajectory, handling_metrics, ride_metrics
@@ -44,8 +44,9 @@ PLANT_PARAMS = (
     Param('bound.wheel_speed', 1e4, 'a wheel speed beyond this ends the run as physically '
           'impossible (a wheel a controller spins up is a result until then)', 'rad/s', 0.0, 1e6,
           lo_open=True),
-    Param('handling.kinematics', 'thesis', "slips: 'thesis' (CG speed in every slip ratio, slip "
-          "angles without the track) or 'corner' (each wheel's own velocity)", choices=KINEMATICS),
+    Param('handling.kinematics', 'auto', "slips: 'thesis' (CG speed in every slip ratio, slip "
+          "angles without the track), 'corner' (each wheel's own velocity) or 'auto': 'corner' "
+          "for model 'full', 'thesis' for 'handling'", choices=('auto',) + KINEMATICS),
     Param('handling.combined_slip', 'auto', "'pure' slip (the thesis': a locked wheel keeps its "
           "cornering force), 'ellipse' (a braking tyre loses cornering force, normalised-slip "
           "friction ellipse) or 'auto': 'ellipse' for model 'full', 'pure' for 'handling'",
@@ -68,8 +69,7 @@ PLANT_PARAMS = (
           "limit (the thesis'; pulls the wheel down where the load would be negative) or "
           "'unilateral' (no tension: the wheel leaves the ground and lands again)",
           choices=TYRE_CONTACTS),
-    Param('ride.end_stops', False, 'progressive bump and rebound stops at the vehicle\'s '
-          'bump_stop_travel / rebound_stop_travel (not in the thesis\' linear model)'),
+    END_STOPS_PARAM,
     Param('ride.contact_substeps', 10, 'sub-steps per step while a contact force acts; '
           f'dt / contact_substeps must not exceed {MAX_CONTACT_SUBSTEP * 1e3:g} ms', '', 1, 1000),
     Param('road.type', 'bump', 'road profile', choices=('flat', 'bump', 'iso8608')),
@@ -215,20 +215,22 @@ def build_friction(values):
     return roads.Friction(left=left, right=right, patches=patches)
 
 
-def combined_slip(values):
-    """The tyre's combined-slip rule of validated plant values, 'auto' resolved by the model: the
-    full car gets the friction ellipse (a car braking in a bend must lose grip), the handling
-    car the thesis' pure slip (its figures are made with it)."""
-    rule = values['handling.combined_slip']
+def _by_model(values, name, full, handling):
+    """The plant value ``name``, 'auto' resolved by the model: ``full`` for the full car,
+    ``handling`` for the handling car."""
+    rule = values[name]
     if rule != 'auto':
         return rule
-    return 'ellipse' if values['model'] == 'full' else 'pure'
+    return full if values['model'] == 'full' else handling
 
 
 def slip_options(values):
-    """The handling model's :class:`~chassis_lab.core.handling.SlipOptions`."""
-    return SlipOptions(kinematics=values['handling.kinematics'],
-                       combined=combined_slip(values),
+    """The handling model's :class:`~chassis_lab.core.handling.SlipOptions`, 'auto' resolved by
+    the model: the full car is a physical car, each wheel's slips from its own velocity and the
+    friction ellipse (a car braking in a bend must lose grip); the handling car has the thesis'
+    slips and pure slip (its figures are made with them)."""
+    return SlipOptions(kinematics=_by_model(values, 'handling.kinematics', 'corner', 'thesis'),
+                       combined=_by_model(values, 'handling.combined_slip', 'ellipse', 'pure'),
                        speed_floor=values['handling.speed_floor'])
 
 

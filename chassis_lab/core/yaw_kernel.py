@@ -18,7 +18,7 @@ from . import handling as hm
 from .handling_kernel import (LONG, MOVED_ANY, R_W, W_FX, _mf_coefficients, _tyre_coefficients,
                              _wheel_forces, _yaw_terms)
 from .jit import jit
-from .loads import accelerations, estimated_loads
+from .loads import N_LOAD_CONSTANTS, N_LOAD_STATE, estimate_loads
 from .kernels import signed_speed
 from .ride import GRAVITY
 
@@ -129,16 +129,14 @@ def reference_update(rs, rc, t, delta, v, beta, yaw_rate):
 
 # --- the sliding-mode law -----------------------------------------------------------------------
 
-#: law state: whether a state came before, its stamp (ns), steering angle (rad), v_x and v_y
-#: (m/s)
-L_STARTED, L_STAMP, L_STEER, L_VX, L_VY = range(5)
-N_LAW = 5
-#: law constants: c, Φ, ρ + η, torque limit, reliable (1.0) or not, friction bound, then the
-#: load model's static loads (4) and gain (4 × 2, row by row), the allocation (0 friction,
-#: 1 limit: ``dyc.ALLOCATIONS``)
-LC_C, LC_PHI, LC_GAIN, LC_LIMIT, LC_RELIABLE, LC_FRICTION_BOUND, LC_STATIC = range(7)
-LC_LOAD_GAIN = LC_STATIC + 4
-LC_ALLOCATION = LC_LOAD_GAIN + 8
+#: law state: whether a state came before, its stamp (ns), steering angle (rad), then the load
+#: estimator's state (``loads.N_LOAD_STATE``)
+L_STARTED, L_STAMP, L_STEER, L_LOADS = range(4)
+N_LAW = L_LOADS + N_LOAD_STATE
+#: law constants: c, Φ, ρ + η, torque limit, reliable (1.0) or not, friction bound, the
+#: allocation (0 friction, 1 limit: ``dyc.ALLOCATIONS``), then the packed load model
+#: (``loads.LoadModel.constants``)
+LC_C, LC_PHI, LC_GAIN, LC_LIMIT, LC_RELIABLE, LC_FRICTION_BOUND, LC_ALLOCATION, LC_LOADS = range(8)
 #: what a command reports: torques (4), then γ_d, s, e, φ, wheels at the limit; G comes apart
 (O_TORQUE, O_REFERENCE, O_SLIDING, O_ERROR, O_PHI, O_AT_LIMIT) = (0, 4, 5, 6, 7, 8)
 N_OUT = 9
@@ -188,23 +186,22 @@ def friction_bounds_into(fz, mu, brake, limit, c, lower, upper):
 
 
 @jit
-def smc_command(ls, lc, rs, rc, h, steer, stamp_ns, mu, brake, alarm, delivered, use_faults, c,
-                w, G, out):
+def smc_command(ls, lc, rs, rc, h, x, u, steer, stamp_ns, mu, brake, alarm, delivered,
+                use_faults, c, w, G, out):
     """``SlidingModeYaw.command`` for a state later than the last (or the first): handling state
-    ``h``, steering, stamp, friction ``mu`` and the driver's brake of the snapshot; ``alarm`` and
+    ``h``, ride state ``x`` and actuator forces ``u`` (``loads.ride_inputs``), steering, stamp,
+    friction ``mu`` and the driver's brake of the snapshot; ``alarm`` and
     ``delivered`` the FDD's verdict of the previous step, read when ``use_faults`` and the law
     is reliable; ``c``, ``w`` the law's handling kernel's. Writes :data:`O_TORQUE`… into
     ``out``, G into ``G``; advances ``ls`` and the reference's ``rs``."""
-    rate, step, prev_vx, prev_vy = 0.0, 1.0, h[_VX], h[_VY]
+    rate, step = 0.0, 1.0
     if ls[L_STARTED] != 0.0:
         step = (stamp_ns - ls[L_STAMP]) * 1e-9
         rate = (steer - ls[L_STEER]) / step
-        prev_vx, prev_vy = ls[L_VX], ls[L_VY]
-    a_x, a_y = accelerations(prev_vx, prev_vy, h[_VX], h[_VY], h[_R], step)
     fz = np.empty(4)
-    estimated_loads(lc[LC_STATIC:LC_STATIC + 4],
-                    lc[LC_LOAD_GAIN:LC_LOAD_GAIN + 8].reshape((4, 2)), a_x, a_y, fz)
-    ls[L_STARTED], ls[L_STAMP], ls[L_STEER], ls[L_VX], ls[L_VY] = 1.0, stamp_ns, steer, h[_VX], h[_VY]
+    estimate_loads(lc[LC_LOADS:], ls[L_LOADS:], ls[L_STARTED] == 0.0, step, h[_VX], h[_VY], h[_R],
+                   x, u, fz)
+    ls[L_STARTED], ls[L_STAMP], ls[L_STEER] = 1.0, stamp_ns, steer
     v = h[_VX]
     gamma_d, gamma_d_dot, gamma_d_ddot, _, _, _ = reference_update(
         rs, rc, stamp_ns * 1e-9, steer, v, math.atan2(h[_VY], h[_VX]), h[_R])
@@ -250,30 +247,27 @@ def smc_command(ls, lc, rs, rc, h, steer, stamp_ns, mu, brake, alarm, delivered,
 
 #: FDD state: started, last stamp (ns), last ω (4) and f̂_x (4), residual r, scale c, alarm
 #: (1.0/0.0), the stamp it alarmed at (−1: none), the first stamp outside the band (−1: inside),
-#: the forgotten sums [0] Σh, ΣT², ΣT T̂ then [1] the same (3 × 4 each), delivered (4), the last
-#: v_x and v_y
+#: the forgotten sums [0] Σh, ΣT², ΣT T̂ then [1] the same (3 × 4 each), delivered (4), the
+#: margin m (4), the load estimator's state (``loads.N_LOAD_STATE``)
 F_STARTED, F_STAMP = 0, 1
 F_OMEGA, F_FHAT, F_RESIDUAL, F_SCALE, F_ALARM, F_SINCE, F_ONSET = 2, 6, 10, 14, 18, 22, 26
-F_SUMS, F_DELIVERED, F_VX, F_VY = 30, 54, 58, 59
-N_FDD = 60
+F_SUMS, F_DELIVERED, F_MARGIN, F_LOADS = 30, 54, 58, 62
+N_FDD = F_LOADS + N_LOAD_STATE
 #: FDD constants: a, J, ε_lo, ε_hi, persistence (ns), window (s), min torque, min time, torque
-#: limit, R_w, I_w, then the load model's static loads (4) and gain (4 × 2, row by row)
+#: limit, R_w, I_w, the derived margin (1.0) or none, δF_z, the least speed judged, then the
+#: packed load model (``loads.LoadModel.constants``)
 (FC_GAIN, FC_THRESHOLD, FC_BAND_LOW, FC_BAND_HIGH, FC_PERSISTENCE, FC_WINDOW, FC_MIN_TORQUE,
- FC_MIN_TIME, FC_LIMIT, FC_R_W, FC_I_W) = range(11)
-FC_STATIC, FC_LOAD_GAIN = 11, 15
-N_FDD_CONSTANTS = 23
+ FC_MIN_TIME, FC_LIMIT, FC_R_W, FC_I_W, FC_BOUND, FC_LOAD_ERROR, FC_MIN_SPEED,
+ FC_LOADS) = range(15)
+N_FDD_CONSTANTS = FC_LOADS + N_LOAD_CONSTANTS
 
 
 @jit
-def fdd_normal_loads(fs, fc, stamp_ns, v_x, v_y, yaw_rate, out):
+def fdd_normal_loads(fs, fc, stamp_ns, v_x, v_y, yaw_rate, x, u, out):
     """``WheelFdd.normal_loads`` into ``out``, the previous measurement's in ``fs``."""
-    if fs[F_STARTED] == 0.0:
-        prev_vx, prev_vy, h = v_x, v_y, 1.0
-    else:
-        prev_vx, prev_vy, h = fs[F_VX], fs[F_VY], (stamp_ns - fs[F_STAMP]) * 1e-9
-    a_x, a_y = accelerations(prev_vx, prev_vy, v_x, v_y, yaw_rate, h)
-    estimated_loads(fc[FC_STATIC:FC_STATIC + 4], fc[FC_LOAD_GAIN:FC_LOAD_GAIN + 8].reshape((4, 2)),
-                    a_x, a_y, out)
+    h = 1.0 if fs[F_STARTED] == 0.0 else (stamp_ns - fs[F_STAMP]) * 1e-9
+    estimate_loads(fc[FC_LOADS:], fs[F_LOADS:], fs[F_STARTED] == 0.0, h, v_x, v_y, yaw_rate, x, u,
+                   out)
 
 
 @jit
@@ -293,14 +287,15 @@ def fdd_tyre_force(hc, hw, omega, v_x, v_y, yaw_rate, steer, mu, fz, out):
 
 
 @jit
-def fdd_update(fs, fc, hc, hw, stamp_ns, omega, v_x, v_y, yaw_rate, steer, mu, torque, f_hat):
+def fdd_update(fs, fc, hc, hw, stamp_ns, omega, v_x, v_y, yaw_rate, steer, mu, x, u, torque,
+               f_hat):
     """``WheelFdd.update`` for a measurement later than the last (or the first, where
-    ``torque`` is not read): advances ``fs``; ``hc``, ``hw`` the FDD's handling kernel's;
-    ``f_hat`` is scratch (8)."""
+    ``torque`` is not read): advances ``fs``; ``x``, ``u`` the ride state and actuator forces
+    (``loads.ride_inputs``); ``hc``, ``hw`` the FDD's handling kernel's; ``f_hat`` is scratch
+    (8)."""
     fz = f_hat[4:8]
-    fdd_normal_loads(fs, fc, stamp_ns, v_x, v_y, yaw_rate, fz)
+    fdd_normal_loads(fs, fc, stamp_ns, v_x, v_y, yaw_rate, x, u, fz)
     fdd_tyre_force(hc, hw, omega, v_x, v_y, yaw_rate, steer, mu, fz, f_hat)
-    fs[F_VX], fs[F_VY] = v_x, v_y
     if fs[F_STARTED] == 0.0:
         fs[F_STARTED], fs[F_STAMP] = 1.0, stamp_ns
         for i in range(4):
@@ -325,6 +320,11 @@ def fdd_update(fs, fc, hc, hw, stamp_ns, omega, v_x, v_y, yaw_rate, steer, mu, t
             model = model if model >= floor else floor
         residual = phi * fs[F_RESIDUAL + i] + g * (rate - model)
         scale = phi * fs[F_SCALE + i] + g * T / I_w
+        margin = fs[F_MARGIN + i]
+        if fc[FC_BOUND] != 0.0:         # WheelFdd.error_rate
+            sensitivity = abs(f_hat[i]) / fz[i] if fz[i] > 0.0 else 0.0
+            margin = phi * margin + g * (R_w / I_w * (0.5 * abs(f_hat[i] - fs[F_FHAT + i])
+                                                      + sensitivity * fc[FC_LOAD_ERROR]))
         received = I_w * rate + R_w * f_mean
         fs[F_DELIVERED + i] = phi * fs[F_DELIVERED + i] + (1.0 - phi) * received
         used = abs(T) >= fc[FC_MIN_TORQUE] and not (braked and omega[i] <= 0.0)
@@ -334,9 +334,9 @@ def fdd_update(fs, fc, hc, hw, stamp_ns, omega, v_x, v_y, yaw_rate, steer, mu, t
                 at = F_SUMS + 12 * row + 4 * j + i
                 fs[at] = (forget if used else 1.0) * fs[at] + sample
         a, b = lo_scale * scale, hi_scale * scale
-        lower = (a if a <= b else b) - fc[FC_THRESHOLD]
-        upper = (a if a >= b else b) + fc[FC_THRESHOLD]
-        outside = residual < lower or residual > upper
+        lower = (a if a <= b else b) - fc[FC_THRESHOLD] - margin
+        upper = (a if a >= b else b) + fc[FC_THRESHOLD] + margin
+        outside = (residual < lower or residual > upper) and v_x >= fc[FC_MIN_SPEED]
         onset = fs[F_ONSET + i]
         if not outside:
             onset = -1.0
@@ -351,7 +351,7 @@ def fdd_update(fs, fc, hc, hw, stamp_ns, omega, v_x, v_y, yaw_rate, steer, mu, t
             for j in range(3):
                 fs[F_SUMS + 4 * j + i] = fs[F_SUMS + 12 + 4 * j + i]
             fs[F_DELIVERED + i] = 0.0
-        fs[F_RESIDUAL + i], fs[F_SCALE + i] = residual, scale
+        fs[F_RESIDUAL + i], fs[F_SCALE + i], fs[F_MARGIN + i] = residual, scale, margin
         fs[F_OMEGA + i], fs[F_FHAT + i] = omega[i], f_hat[i]
     fs[F_STAMP] = stamp_ns
 

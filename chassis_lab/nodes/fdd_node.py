@@ -90,7 +90,7 @@ class FddNode(LeanNode):
             self.previous = snap.stamp_ns
             self.commands = {k: v for k, v in self.commands.items() if k >= snap.stamp_ns}
             self.answers.publish(snap.stamp_ns, mu.faults_msg(verdict, cdr=True))
-            tested = self.tested | self.observer.fdd.outage_visible(verdict.scale)
+            tested = self.tested | self.observer.fdd.outage_visible(verdict.scale, verdict.margin)
             changed = verdict.alarm != self.alarms or (tested != self.tested).any()
             self.alarms, self.tested = verdict.alarm, tested
             if self.diag_schedule.due(snap.stamp_ns) or changed:

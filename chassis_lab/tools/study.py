@@ -42,7 +42,8 @@ _FDD_DEFAULTS = tuple(f'{p.name}={p.default}' for p in FDD_PARAMS)
 #: the controllers' own model of the car, their defaults, which the thesis scenarios replace by
 #: the thesis' law: a physical car runs with these
 _OWN_MODEL = tuple(f'{p.name}={p.default}' for p in (
-    *hm.MODEL_PARAMS, *(p for p in YAW_PARAMS if p.name in ('allocation', 'reference.tau'))))
+    *hm.MODEL_PARAMS,
+    *(p for p in YAW_PARAMS if p.name in ('allocation', 'reference.tau', 'smc.rho'))))
 #: car → (overrides, has a ride part)
 CARS = {
     'handling': (('model=handling', 'handling.kinematics=thesis', 'handling.combined_slip=pure'),

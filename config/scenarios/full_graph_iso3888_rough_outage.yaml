@@ -19,6 +19,8 @@ chassis_lab:
   ros__parameters:
     vehicle: limousine
     beta_max: 0.1745
+    ride:
+      end_stops: true           # the plant's, and the controllers' load estimates count them
 plant_node:
   ros__parameters:
     model: full
@@ -28,7 +30,6 @@ plant_node:
     dt: 0.001
     ride:
       tyre_contact: unilateral
-      end_stops: true
     road:
       type: iso8608
       mu: 1.0

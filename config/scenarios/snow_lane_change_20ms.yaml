@@ -29,23 +29,26 @@ yaw_smc_node:
   ros__parameters:
     # The thesis' law (its reproduction): its model's slips (the CG speed in every slip ratio,
     # pure slip), the actuators' limit as the only bound on a torque, the lag tau fixed at
-    # 0.15 s. The defaults are the car's own (docs/results_dyc.md, robustness).
+    # 0.15 s, rho = 5. The defaults are the car's own (docs/results_dyc.md, robustness).
     model:
       kinematics: thesis
       combined_slip: pure
     allocation: limit
+    smc:
+      rho: 5.0                 # rad/s^3
     reference:
       tau: 0.15                # s
       sigma: 0.33              # the thesis' weight of gamma1 for this run (spec §7)
 fdd_node:
   ros__parameters:
-    # The FDD's model is this plant's (static loads, the thesis' slips): fault-free residuals
-    # stay below 0.015 rad/s in every handling scenario, so the thesis' rule |r| <= J holds with
-    # J = 0.05 rad/s (the defaults are for the full car, whose loads the FDD knows only roughly).
+    # The thesis' rule |r| <= J (J = 0.05 rad/s for 30 ms) on the thesis' model, which is this
+    # plant (static loads, the thesis' slips): fault-free residuals stay below 0.015 rad/s in
+    # every handling scenario. The defaults add the band of the model's error bound.
     model:
       kinematics: thesis
       combined_slip: pure
     fdd:
+      bound: none
       threshold: 0.05           # rad/s
       band_low: 1.0
       band_high: 1.0
