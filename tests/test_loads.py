@@ -66,9 +66,12 @@ def test_the_estimate_is_the_full_cars_loads_in_a_settled_turn():
 
 def test_the_suspension_balance_is_the_loads_on_a_rough_road():
     """Full car with LQR, ISO 8608 class D, end stops and a tyre that leaves the ground, J-turn
-    under RSMC: the wheels' force balance from the ride state gives each tyre's load (the
-    plant's, which the estimator never reads) within 1 % of the static load rms, also where a
-    wheel is in the air, while the steady transfer of the accelerations is 15 % off or more."""
+    under RSMC: the wheels' force balance from the ride state gives each tyre's mean load over a
+    step (the plant's, which the estimator never reads) within 1 % of the static load rms, also
+    where a wheel is in the air, while the steady transfer of the accelerations is 15 % off or
+    more. The FDD's f̄ takes the mean of two successive estimates, against the load the plant's
+    tyre holds over the step (its value at the step's start): within 1 % rms and 150 N at most,
+    the worst where a wheel lands or meets its stop within a step."""
     scenario = Scenario(SCENARIOS / 'j_turn_25ms.yaml', [
         'model=full', 'vehicle=limousine', 'chassis_lab:controllers=lqr,rsmc', 'duration=4',
         'handling.combined_slip=ellipse', 'road.type=iso8608', 'road.iso8608.class=D',
@@ -85,5 +88,8 @@ def test_the_suspension_balance_is_the_loads_on_a_rough_road():
     airborne = mean.min(axis=1) <= 0.0
     assert airborne.any()
     assert np.abs(error[airborne]).max() < 0.05 * static.min()
+    held = 0.5 * (estimates(model, snaps)[1:-1] + estimates(model, snaps)[2:]) - truth[1:-1]
+    assert np.all(np.sqrt((held ** 2).mean(axis=0)) < 0.01 * static)
+    assert np.abs(held).max() < 150.0
     transfer = estimates(loads.load_model(scenario.vehicle), snaps)[1:] - mean
     assert np.all(np.sqrt((transfer ** 2).mean(axis=0)) > 0.15 * static)

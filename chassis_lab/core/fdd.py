@@ -38,27 +38,36 @@ i.e. an actuator that looks as effective as anything within [ε_lo, ε_hi] (``fd
 ``fdd.band_high``, 1 and 1 by default) is healthy, J (``fdd.threshold``) covering what the bound
 does not. With ε_lo = ε_hi = 1 and m = 0 (``fdd.bound: none``) it is the thesis' |r| ≤ J.
 
-The margin m (``fdd.bound: derived``, the default) is derived from the model, not tuned: a
-healthy wheel's equation error is R_w (f_x − f̄)/I_w, so its residual is bounded by the same
-filter of a bound on |f_x − f̄|, the sum of two terms, per step from f̂_k to f̂_k+1 at the loads
-F̂_z of the step's end (:meth:`WheelFdd.error_rate`):
+The margin m (``fdd.bound: derived``, the default) follows the model's own error, not the
+scenarios. A healthy wheel's equation error is R_w (⟨f_x⟩ − f̄)/I_w, ⟨f_x⟩ the tyre's true
+force averaged over the step and f̄ the model's mean of its two ends (f̂_k at the loads estimated
+at k, f̂_k+1 at those at k+1), and |⟨f_x⟩ − f̄| is at most |⟨f_x⟩ − ½(f_k + f_k+1)| plus the
+model's error at the ends. The residual is a positive filter of the equation error, so the same
+filter of a bound on it bounds the residual; m takes per step (:meth:`WheelFdd.error_rate`)
+R_w/I_w times
 
-- ½|f̂_k+1 − f̂_k|: f̂_x is held at the mean of its two ends; where the force moves monotonically
-  over the step, the true mean lies between them, at most half their difference from the mean
-  (large where a wheel's slip moves fast: braking, spinning up, a tyre at its peak);
-- |f̂_k+1| δF_z/F̂_z: the loads' error δF_z (``fdd.load_error``, 100 N: the ``suspension``
-  estimate's error bound, which it keeps within on a class D road with wheels in the air,
-  tests/test_loads.py) through the tyre's load sensitivity, to first order f_x/F_z (a tyre whose
-  force scales with its load).
+- ½|f̂_k+1 − f̂_k| for the first part: where the force moves monotonically over the step its
+  mean lies between its ends (large where a wheel's slip moves fast: braking, spinning up). Not
+  a bound where the slip passes the tyre's peak within the step and the force turns back;
+- |f̂_k+1| δF_z/F̂_z for the second: the loads' error δF_z (``fdd.load_error``, 100 N) through
+  the tyre's load sensitivity, to first order f_x/F_z (a tyre whose force scales with its load;
+  this Magic Formula's relative sensitivity (F_z/f_x) ∂f_x/∂F_z is 0.8 to 1.2, so the term can
+  be 20 % short). The mean of two successive ``suspension`` estimates, which f̄ takes, is off the
+  load the plant's tyre holds over the step by about 10 N rms and at most 150 N on a class D
+  road, the most where a wheel lands or meets its stop within the step (tests/test_loads.py). A
+  wheel estimated in the air gets no load term.
 
-m grows with slip and with the force's rate of change, where the model is least sure, and is
-small where a tyre rolls freely. With the loads of ``transfer`` or ``static`` on the full car
-the loads' error is thousands of newtons, beyond this bound: ``fdd.load_error`` must then be
-raised, or the wide band of the effectiveness ratios used (e.g. [0.25, 10], J = 0.3 rad/s,
-0.2 s, ``fdd.bound: none``: the tuning of an FDD on the static loads, docs/results_dyc.md).
-Below ``fdd.min_speed`` (2 m/s) no residual counts as outside: the slips divide by speeds
-floored at 1 m/s and a stopped car holds its wheels in its brakes, where the wheel's equation
-says nothing of its actuator.
+The model's slips, μ and the steering held over the step are taken as exact. These are the
+model's error as the model states it, not bounds to the last newton: J covers what they leave,
+and the study checks the sum (under RSMC on the full car, healthy residuals within about
+0.09 rad/s in every fault-free cell and no false alarm in 2 535 runs). m grows with slip and with the force's rate of change,
+where the model is least sure, and is small where a tyre rolls freely. With the loads of
+``transfer`` or ``static`` on the full car the loads' error is thousands of newtons, far beyond
+this bound: ``fdd.load_error`` must then be raised, or the wide band of the effectiveness ratios
+used (e.g. [0.25, 10], J = 0.3 rad/s, 0.2 s, ``fdd.bound: none``: the tuning of an FDD on the
+static loads). Below ``fdd.min_speed`` (2 m/s) no residual counts as outside: the slips divide
+by speeds floored at 1 m/s and a stopped car holds its wheels in its brakes, where the wheel's
+equation says nothing of its actuator.
 
 A residual outside the band for ``fdd.persistence`` (from the stamp of its first sample outside,
 every sample in between outside) raises the wheel's alarm. Alarms LATCH: a wheel that alarmed stays failed, with the

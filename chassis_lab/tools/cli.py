@@ -152,8 +152,9 @@ def build_parser():
                          'under each fault kind on each wheel. Print per cell peak side slip '
                          '(none vs law), false alarms, detections, isolation, delays, and the '
                          'totals against the targets: no false alarm, no spin the law causes, '
-                         'no peak beta raised by more than 10 %, outage <= 100 ms, degradation '
-                         '<= 500 ms, stuck <= 300 ms (p95), isolation >= 95 %, beta kept within '
+                         'no peak beta raised by more than 10 %, delays at the p95 of the '
+                         'detected faults: outage <= 100 ms, degradation <= 500 ms, stuck <= '
+                         '300 ms, isolation >= 95 %, beta kept within '
                          'beta_max in >= 95 % of the faulty runs whose fault-free run keeps it. '
                          'A spin is |beta| > 1 rad.',
                          epilog='example: chassis-lab study --cars full_lqr --seeds 2 --markdown')
@@ -162,7 +163,8 @@ def build_parser():
         sty.add_argument(f'--{option}', default=','.join(choices), metavar='A,B,...',
                          help=f"{option} (default all: {', '.join(choices)})")
     sty.add_argument('--seeds', type=checks.count, default=5,
-                     help='ISO 8608 road seeds per rough class (default 5)')
+                     help='ISO 8608 road seeds per rough class: seeds 1..N, cells labelled by '
+                          'class and seed, e.g. C1 (default 5)')
     sty.add_argument('--kinds', default=','.join(STUDY_KINDS), metavar='K1,K2,...',
                      help=f"fault kinds (default {','.join(STUDY_KINDS)})")
     sty.add_argument('--law', default='rsmc', choices=('rsmc', 'smc'), help='yaw law (default rsmc)')

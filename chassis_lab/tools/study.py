@@ -13,7 +13,7 @@ allocation, the matched reference lag).
 What a run gives is a :class:`~chassis_lab.tools.fault_table.FaultRow`; :func:`cell_summaries`
 and :func:`totals` count, against the targets of :data:`TARGETS`: false alarms (any alarm in a
 fault-free run, or one on another wheel or before the onset in a faulty run), missed faults,
-detection delays (p50, p95 per fault kind), isolation, peak |β| over β_max, spins (|β| > 90°),
+detection delays (p50, p95 per fault kind), isolation, peak |β| over β_max, spins (|β| > 1 rad),
 the law spinning a car that does not spin without it, and the law raising peak |β| by more than
 10 % over no yaw control.
 """

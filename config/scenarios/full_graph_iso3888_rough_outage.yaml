@@ -7,10 +7,9 @@
 # (fault detection on the wheel-speed residuals, whose verdict RSMC uses), with recorder_node.
 # Without the fault and without controllers: full_iso3888_rough_80kmh.yaml.
 # What it shows (chassis-lab offline of this file --compare none,rsmc; the graph gives the
-# same): yaw control halves the side slip (peak 0.055 -> 0.025 rad) and hits 10 cones against 15
-# for the driver alone (its path deviation grows, 1.07 -> 3.03 m: it yaws the car back where the
-# driver would let it drift); the FDD flags rr at 3.246 s and no other wheel, and RSMC takes the
-# wheel out.
+# same): yaw control lowers the side slip by a third (peak 0.056 -> 0.036 rad), the path
+# deviation from 1.08 to 0.83 m and hits 14 cones against 15 for the driver alone; the FDD flags
+# rr at 2.538 s, 38 ms after the outage, and no other wheel, and RSMC takes the wheel out.
 chassis_lab:
   ros__parameters:
     description: "whole graph: full car, ISO 3888-1 at 80 km/h on ISO class C with a mu-split 1/0.3, LQR + RSMC + FDD, rear-right outage at 2.5 s"
