@@ -593,13 +593,11 @@ def cmd_faults(args):
         raise ParameterError(f"--onsets {args.onsets}: the run ends at {scenario.plant['duration']:g} s")
     cases = [FaultCase(), *(FaultCase(w, k, t) for k in kinds for w in wheels for t in onsets)]
 
+    shown = _Progress(args.quiet)
+
     def progress(done, total, row):
-        if not args.quiet:
-            print(f'\r{done}/{total} cases ({row.case.label})'.ljust(60), end='', file=sys.stderr,
-                  flush=True)
+        shown.show(f'{done}/{total} cases ({row.case.label})', last=done == total)
     rows = fault_table(args.scenario, args.overrides, args.law, cases, args.jobs, progress)
-    if not args.quiet:
-        print(file=sys.stderr)
     if args.json:
         print(json.dumps({'scenario': str(args.scenario), 'law': args.law, 'rows': as_json(rows),
                           'summary': summary(rows)}, indent=1))
@@ -608,6 +606,26 @@ def cmd_faults(args):
           f"beta_max {scenario.plant['beta_max']:g} rad")
     print(table_text(rows, markdown=args.markdown))
     print(summary(rows))
+
+
+class _Progress:
+    """Progress on stderr: one line rewritten in place on a terminal, a line every 5 s in a log
+    (stderr not a terminal), the last one always; nothing when ``quiet``."""
+
+    def __init__(self, quiet=False):
+        self.quiet, self.tty, self.last = quiet, sys.stderr.isatty(), None
+
+    def show(self, text, last=False):
+        import time
+        if self.quiet:
+            return
+        if self.tty:
+            print('\r' + text.ljust(60), end='\n' if last else '', file=sys.stderr, flush=True)
+            return
+        now = time.monotonic()
+        if last or self.last is None or now - self.last >= 5.0:
+            print(text, file=sys.stderr, flush=True)
+            self.last = now
 
 
 def cmd_study(args):
@@ -635,16 +653,14 @@ def cmd_study(args):
     for cell in cells:     # every cell's parameters refused here, not in a worker
         Scenario(*cell.job(scenarios, args.law, FaultCase(), tuple(args.overrides))[:2])
     start = time.monotonic()
+    shown = _Progress(args.quiet)
 
     def progress(done, total, row):
-        if not args.quiet:
-            left = (time.monotonic() - start) / done * (total - done)
-            print(f'\r{done}/{total} runs, about {left:.0f} s left'.ljust(50), end='',
-                  file=sys.stderr, flush=True)
+        left = (time.monotonic() - start) / done * (total - done)
+        shown.show(f'{done}/{total} runs, about {left:.0f} s left')
     results = st.study(scenarios, cells, args.law, kinds, args.jobs, progress, args.overrides)
-    if not args.quiet:
-        print(f'\r{sum(2 + len(r["faults"]) for r in results.values())} runs in '
-              f'{time.monotonic() - start:.0f} s'.ljust(50), file=sys.stderr)
+    shown.show(f'{sum(2 + len(r["faults"]) for r in results.values())} runs in '
+               f'{time.monotonic() - start:.0f} s', last=True)
     summary = st.summarise(results)
     if args.plot:
         from .plots import study_plot

@@ -204,11 +204,11 @@ def _ms(value):
 
 
 def cell_table(results, kinds=FAULT_KINDS, markdown=False):
-    """Per cell: peak |β| without control and under the law (spun marked), the law's false
-    alarms fault-free, detected and isolated faults, delays p50/p95 per kind, faulty runs within
-    β_max."""
-    head = ['cell', 'beta none', 'beta law', 'false alarm', 'detected', 'isolated',
-            *(f'{k} p50/p95 ms' for k in kinds), 'beta kept']
+    """Per cell: peak |β| without control and under the law (spun marked), the wheels the FDD
+    flags in the fault-free run, detected and isolated faults, delays p50/p95 per kind, faulty
+    runs within β_max of those whose fault-free run is."""
+    head = ['cell', 'beta none rad', 'beta law rad', 'flagged fault-free', 'detected', 'isolated',
+            *(f'{k} p50/p95 ms' for k in kinds), 'faulty within beta_max']
     lines = []
     for cell, runs in results.items():
         s = summarise({cell: runs})
