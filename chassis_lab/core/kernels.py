@@ -362,13 +362,20 @@ def maximum(a, b):
 
 
 @jit
+def stop_force(deflection, bump, rebound, k1, k3):
+    """``ride.RideModel.stop_forces`` of one corner at its suspension deflection (m, extension
+    positive): k1·p + k3·p³ at the penetration p beyond the bump or the rebound stop."""
+    pen = maximum(-deflection - bump, 0.0) - maximum(deflection - rebound, 0.0)
+    return k1 * pen + k3 * (pen * pen * pen)
+
+
+@jit
 def contact_forces_into(x, z_r, G, contact, stop_k, stops, lift):
     """``ride.RideModel.contact_forces`` into ``stops``, ``lift`` (stop rates ``stop_k`` = k1, k3)."""
     d = np.dot(x[:3], G) - x[3:7]
     for c in range(4):
         if contact[1] > 0.0:
-            pen = maximum(-d[c] - contact[2], 0.0) - maximum(d[c] - contact[3], 0.0)
-            stops[c] = stop_k[0] * pen + stop_k[1] * (pen * pen * pen)
+            stops[c] = stop_force(d[c], contact[2], contact[3], stop_k[0], stop_k[1])
         else:
             stops[c] = 0.0
         if contact[0] > 0.0:

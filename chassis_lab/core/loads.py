@@ -40,6 +40,7 @@ import numpy as np
 
 from . import handling as hm
 from .jit import jit
+from .kernels import stop_force
 from .ride import HUB, N_DOF as _N_DOF, ride_model
 
 _N_RIDE = 2 * _N_DOF
@@ -165,8 +166,8 @@ def estimate_loads(lc, state, first, h, v_x, v_y, yaw_rate, x, u, out):
             d = -terms[_N_DOF + 3 + c]
             for i in range(3):
                 d += terms[_N_DOF + i] * lc[LC_CORNERS + 4 * i + c]
-            pen = (max(-d - lc[LC_STOPS + 1], 0.0) - max(d - lc[LC_STOPS + 2], 0.0))
-            force[c] += lc[LC_STOPS + 3] * pen + lc[LC_STOPS + 4] * (pen * pen * pen)
+            force[c] += stop_force(d, lc[LC_STOPS + 1], lc[LC_STOPS + 2], lc[LC_STOPS + 3],
+                                   lc[LC_STOPS + 4])
     for i in range(4):
         load = lc[LC_STATIC + i] + lc[LC_GAIN + 2 * i] * a_x + lc[LC_GAIN + 2 * i + 1] * a_y
         for j in range(3 * _N_DOF):
