@@ -57,22 +57,22 @@ R_w/I_w times
   road, the most where a wheel lands or meets its stop within the step (tests/test_loads.py). A
   wheel estimated in the air gets no load term.
 
-The model's slips, μ and the steering held over the step are taken as exact. These are the
-model's error as the model states it, not bounds to the last newton: J covers what they leave,
-and the study checks the sum (under RSMC on the full car, healthy residuals within about
-0.09 rad/s in every fault-free cell and no false alarm in 2 535 runs). m grows with slip and with the force's rate of change,
-where the model is least sure, and is small where a tyre rolls freely. With the loads of
-``transfer`` or ``static`` on the full car the loads' error is thousands of newtons, far beyond
-this bound: ``fdd.load_error`` must then be raised, or the wide band of the effectiveness ratios
-used (e.g. [0.25, 10], J = 0.3 rad/s, 0.2 s, ``fdd.bound: none``: the tuning of an FDD on the
-static loads). Below ``fdd.min_speed`` (2 m/s) no residual counts as outside: the slips divide
-by speeds floored at 1 m/s and a stopped car holds its wheels in its brakes, where the wheel's
-equation says nothing of its actuator.
+The model's slips, μ and the steering held over the step are taken as exact. These are the model's
+error as the model states it, not bounds to the last newton: J covers what they leave, and the study
+checks the sum (under RSMC on the full car, healthy residuals within about 0.09 rad/s in every
+fault-free cell and no false alarm in 2 535 runs). m grows with slip and with the force's rate of
+change, where the model is least sure, and is small where a tyre rolls freely. With the loads of
+``transfer`` or ``static`` on the full car the loads' error is thousands of newtons, far beyond this
+bound: ``fdd.load_error`` must then be raised, or the wide band of the effectiveness ratios used
+(e.g. [0.25, 10], J = 0.3 rad/s, 0.2 s, ``fdd.bound: none``: the tuning of an FDD on the static
+loads). Below ``fdd.min_speed`` (2 m/s) no residual counts as outside: the slips divide by speeds
+floored at 1 m/s and a stopped car holds its wheels in its brakes, where the wheel's equation says
+nothing of its actuator.
 
 A residual outside the band for ``fdd.persistence`` (from the stamp of its first sample outside,
-every sample in between outside) raises the wheel's alarm. Alarms LATCH: a wheel that alarmed stays failed, with the
-stamp it alarmed at, until :meth:`WheelFdd.reset` (a failed actuator is not trusted again on
-the strength of a quiet residual, e.g. the wheel the reliable SMC stops commanding).
+every sample in between outside) raises the wheel's alarm. Alarms LATCH: a wheel that alarmed stays
+failed, with the stamp it alarmed at, until :meth:`WheelFdd.reset` (a failed actuator is not trusted
+again on the strength of a quiet residual, e.g. the wheel the reliable SMC stops commanding).
 Isolation: each wheel's residual depends on its own actuator's torque only (f̂_x is computed
 from that wheel's own measured speed; other wheels reach it only through the model error the
 band covers), so every wheel whose rule fires alarms, several in the same step if so: they are
@@ -106,14 +106,14 @@ actuators' known limit, plus the driver's brake, which acts on its own path besi
 (:func:`demand`). The brake is taken as −torque, against a wheel turning forwards: the FDD is for
 a car driving forwards. :class:`FddObserver` (:func:`build_fdd`) does this for a run.
 
-Defaults (:data:`FDD_PARAMS`): a = 50 1/s (τ = 20 ms), J = 0.05 rad/s and persistence 30 ms
-(the thesis' rule, which its handling scenarios keep with ``fdd.bound: none``: their plant is
-the model, fault-free residuals stay below 0.015 rad/s), [ε_lo, ε_hi] = [1, 1] and the derived
-margin. Under the yaw law on the full car with the ``suspension`` loads, healthy residuals stay
-within about 0.09 rad/s in every fault-free cell of the study (one seed), the margin covers them
-at every step (its largest values, a few rad/s, come under braking and on rough roads), and an outage at a steady
-scale c alarms −ln(1 − (J + m)/|c|)/a + persistence after it (+1–2 steps). The estimate: window
-0.25 s, min_torque 20 N·m, min_time 20 ms.
+Defaults (:data:`FDD_PARAMS`): a = 50 1/s (τ = 20 ms), J = 0.05 rad/s and persistence 30 ms (the
+thesis' rule, which its handling scenarios keep with ``fdd.bound: none``: their plant is the model,
+fault-free residuals stay below 0.015 rad/s), [ε_lo, ε_hi] = [1, 1] and the derived margin. Under
+the yaw law on the full car with the ``suspension`` loads, healthy residuals stay within about 0.09
+rad/s in every fault-free cell of the study (one seed), the margin covers them at every step (its
+largest values, a few rad/s, come under braking and on rough roads), and an outage at a steady scale
+c alarms −ln(1 − (J + m)/|c|)/a + persistence after it (+1–2 steps). The estimate: window 0.25 s,
+min_torque 20 N·m, min_time 20 ms.
 """
 from dataclasses import dataclass, field
 import math
